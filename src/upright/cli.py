@@ -1,0 +1,154 @@
+"""The ``upright`` command line.
+
+    upright robots                               list the robots
+    upright export-mjcf SCENE -o FILE            write the simulated robot + scene as MJCF
+    upright hold SCENE [--out DIR] [--no-video]  hold the standing pose with gravity compensation + joint PD
+
+A user mistake prints one line ``upright: error: ...`` and exits with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from upright.errors import UprightError
+from upright.robots import ROBOTS
+from upright.sim.scene import SCENE_KINDS
+
+EXIT_USAGE = 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="upright", description="Agile standing-up of humanoids (3D DCM).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sub.add_parser("robots", help="list the robots")
+
+    export = sub.add_parser("export-mjcf", help="write the simulated robot and scene as an MJCF file")
+    export.add_argument("scene", metavar="SCENE", help=f"one of: {', '.join(SCENE_KINDS)}")
+    export.add_argument("-o", "--output", type=Path, required=True, help="MJCF file to write")
+    export.add_argument("--robot", default="talos", help="robot name (default: talos)")
+
+    hold = sub.add_parser("hold", help="hold the standing pose (gravity compensation + joint PD baseline)")
+    hold.add_argument("scene", metavar="SCENE", help=f"one of: {', '.join(SCENE_KINDS)}")
+    hold.add_argument("--robot", default="talos", help="robot name (default: talos)")
+    hold.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default: 5)")
+    hold.add_argument("--out", type=Path, default=None, help="output folder (default: runs/hold-SCENE)")
+    hold.add_argument("--no-video", action="store_true", help="do not render the video")
+    return parser
+
+
+def _cmd_robots() -> int:
+    from upright.robots import get_robot_spec
+
+    for name in sorted(ROBOTS):
+        spec = get_robot_spec(name)
+        print(f"{name:8s} {spec.urdf.name}  ({len(spec.actuated_joints)} actuated joints)")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+    from upright.sim.mjcf import build_mjcf
+    from upright.sim.scene import scene_config
+
+    scene = scene_config(args.scene)
+    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
+    xml = build_mjcf(robot, scene)
+    try:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(xml)
+    except OSError as exc:
+        raise UprightError(f"cannot write {args.output}: {exc.strerror}") from None
+    print(
+        f"wrote {args.output} ({args.robot} in the {args.scene} scene); open it with: python -m mujoco.viewer "
+        f"--mjcf={args.output}"
+    )
+    return 0
+
+
+def _cmd_hold(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from upright.control.hold import HoldController
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+    from upright.run import simulate
+    from upright.sim.scene import scene_config
+    from upright.sim.simulator import Simulator
+
+    if not (0.0 < args.duration <= 600.0):
+        raise UprightError(f"--duration must be in (0, 600] s, got {args.duration}")
+    scene = scene_config(args.scene)
+    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
+    out: Path = args.out or Path("runs") / f"hold-{args.scene}"
+    out.mkdir(parents=True, exist_ok=True)
+    sim = Simulator(robot, scene)
+    q0 = robot.standing_configuration()
+    sim.reset(q0)
+    controller = HoldController(robot, q0)
+    recorder = None
+    if not args.no_video:
+        from upright.video import VideoRecorder
+
+        recorder = VideoRecorder(sim, out / "video.mp4")
+    print(
+        f"holding {args.robot} in the {args.scene} scene for {args.duration:g} s "
+        "(gravity compensation + joint PD; the standing-up controller is not implemented yet)"
+    )
+    log = simulate(sim, robot, controller, args.duration, on_tick=recorder.capture if recorder else None)
+    written = [out / "log.npz", out / "summary.json"]
+    log.save(out / "log.npz")
+    if recorder is not None:
+        from upright.video import save_png
+
+        frame = recorder.last_frame
+        recorder.close()
+        if frame is not None:
+            save_png(frame, out / "frame.png")
+        written[:0] = [out / "video.mp4", out / "frame.png"]
+    drift = float(np.linalg.norm(log.com[-1] - log.com[0]))
+    feet = {sim.body_of_contact(sole.name) for sole in robot.spec.soles}
+    touched = {b for row in log.contact_bodies for b in row.split(",") if b}
+    summary = {
+        "robot": args.robot,
+        "scene": args.scene,
+        "sim_time": float(args.duration),
+        "wall_time": log.wall_time,
+        "com_drift": drift,
+        "max_torque_ratio": float(np.max(np.abs(log.tau) / robot.effort_limit)),
+        "bodies_in_contact": sorted(touched),
+        "held": bool(drift < 0.02 and touched <= feet),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(
+        f"  held: {summary['held']}   CoM drift {drift * 1000:.1f} mm   max |tau|/limit "
+        f"{summary['max_torque_ratio']:.2f}   {args.duration / log.wall_time:.1f}x real time"
+    )
+    for path in written:
+        print(f"  wrote {path}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "robots":
+            return _cmd_robots()
+        if args.command == "export-mjcf":
+            return _cmd_export(args)
+        if args.command == "hold":
+            return _cmd_hold(args)
+    except UprightError as exc:
+        print(f"upright: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    raise AssertionError(args.command)  # argparse guarantees a known command
+
+
+if __name__ == "__main__":
+    sys.exit(main())

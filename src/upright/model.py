@@ -1,0 +1,287 @@
+"""The control model: a thin Pinocchio wrapper that computes, once per tick, what the controller reads.
+
+Coordinates. Pinocchio's generalized velocity is ``nu = (v_b, w_b, qdot)``: the base's linear and angular
+velocity in the base frame, then the joint rates. The paper (Sec. II-A) uses ``(v_c, qdot)`` with
+``v_c = (xdot_c, omega_b)``: the CoM velocity and the base angular velocity, both in the world frame.
+`ModelTerms.to_centroidal` (``T_c``) maps ``nu`` to these, ``from_centroidal`` is its inverse.
+
+Contacts (eq. 2). A foot is a 6D contact at its sole frame, a hand a 3D point contact. Its velocity
+(world-aligned, at the contact point) is ``J_i nu = Ad_i v_c + J'_i qdot`` with, exactly,
+
+    Ad_i = [[I, -[x_i - x_c]x], [0, I]]      (feet; hands keep the first three rows)
+
+because with ``qdot = 0`` the robot moves as one rigid body.
+
+Centroidal momentum (eq. 8). ``A_g(q) nu = (p, l_c)``: linear momentum and angular momentum about the CoM,
+world-aligned. ``cam_matrix`` is its rotational part expressed on ``(v_c, qdot)``, the paper's ``A``; its
+first three columns vanish since the momentum about the CoM does not depend on the CoM velocity.
+
+All arrays are in SI units; Jacobians are world-aligned (Pinocchio's LOCAL_WORLD_ALIGNED).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from upright.errors import RobotSpecError, SimulationError
+from upright.robots.spec import HandSpec, RobotSpec, SoleSpec
+
+FloatArray = np.ndarray
+
+
+def skew(p: FloatArray) -> FloatArray:
+    """The matrix ``[p]x`` with ``[p]x y = p x y``."""
+    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class ContactKinematics:
+    """One contact's kinematics at one tick.
+
+    Attributes:
+        name: contact name from the spec.
+        kind: ``"surface"`` (6D: force and moment) or ``"point"`` (3D: force).
+        position: contact frame origin in the world (m).
+        rotation: contact frame orientation in the world (3x3).
+        jacobian: rows x nv, world-aligned, on Pinocchio's ``nu``.
+        adjoint: rows x 6, ``Ad_i`` of eq. (2), on ``v_c = (xdot_c, omega_b)``.
+        joint_jacobian: rows x n, ``J'_i`` of eq. (2), on ``qdot``.
+    """
+
+    name: str
+    kind: Literal["surface", "point"]
+    position: FloatArray
+    rotation: FloatArray
+    jacobian: FloatArray
+    adjoint: FloatArray
+    joint_jacobian: FloatArray
+
+
+@dataclass(frozen=True)
+class ModelTerms:
+    """What `RobotModel.update` computed for one (q, v).
+
+    Attributes:
+        q: configuration (Pinocchio convention, base quaternion x, y, z, w).
+        v: generalized velocity ``nu`` (Pinocchio convention).
+        mass_matrix: M (nv x nv), symmetric, armature included.
+        nonlinear: C(q, v) v + g(q) (nv), the bias of eq. (1) with the sign of Pinocchio (M a + h = S^T tau + J^T f).
+        com: CoM position x_c in the world (m).
+        com_velocity: xdot_c (m/s).
+        com_jacobian: J_com (3 x nv) on ``nu``.
+        centroidal_map: A_g (6 x nv) on ``nu``: linear momentum, then angular momentum about the CoM.
+        centroidal_momentum: A_g nu (kg m/s, kg m^2/s).
+        base_rotation: R_b, base orientation in the world.
+        to_centroidal: T_c (nv x nv) with ``(xdot_c, omega_b, qdot) = T_c nu``.
+        from_centroidal: T_c^{-1}.
+        cam_matrix: A of eq. (8), 3 x nv on ``(xdot_c, omega_b, qdot)``.
+        contacts: contact name -> its kinematics.
+    """
+
+    q: FloatArray
+    v: FloatArray
+    mass_matrix: FloatArray
+    nonlinear: FloatArray
+    com: FloatArray
+    com_velocity: FloatArray
+    com_jacobian: FloatArray
+    centroidal_map: FloatArray
+    centroidal_momentum: FloatArray
+    base_rotation: FloatArray
+    to_centroidal: FloatArray
+    from_centroidal: FloatArray
+    cam_matrix: FloatArray
+    contacts: dict[str, ContactKinematics]
+
+
+class RobotModel:
+    """Pinocchio model of a `RobotSpec`'s robot with a free-flyer base and its locked joints removed.
+
+    Contact frames are added to the model as operational frames named after the contacts
+    (``left_foot``, ``right_hand``, ...). ``model`` is Pinocchio's; treat it as read-only.
+    """
+
+    def __init__(self, spec: RobotSpec, *, with_geometry: bool = False) -> None:
+        spec.check_files()
+        self.spec = spec
+        full = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
+        names = set(full.names)
+        for joint in (*spec.locked_joints, *spec.actuated_joints):
+            if joint not in names:
+                raise RobotSpecError(f"robot {spec.name!r}: joint {joint!r} is not in {spec.urdf.name}")
+        q_lock = pin.neutral(full)
+        lock_ids = []
+        for joint, angle in spec.locked_joints.items():
+            jid = full.getJointId(joint)
+            q_lock[full.joints[jid].idx_q] = angle
+            lock_ids.append(jid)
+        geometry: list[pin.GeometryModel] = []
+        if with_geometry:
+            dirs = [str(p) for p in spec.package_dirs]
+            for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
+                geometry.append(pin.buildGeomFromUrdf(full, str(spec.urdf), kind, package_dirs=dirs))
+        if lock_ids:
+            if geometry:
+                model, geometry = pin.buildReducedModel(full, geometry, sorted(lock_ids), q_lock)
+            else:
+                model = pin.buildReducedModel(full, sorted(lock_ids), q_lock)
+        else:
+            model = full
+        actuated = [model.names[j] for j in range(2, model.njoints)]
+        if sorted(actuated) != sorted(spec.actuated_joints):
+            extra = sorted(set(actuated) - set(spec.actuated_joints))
+            raise RobotSpecError(f"robot {spec.name!r}: joints {extra} are neither locked nor in a joint group")
+        for joint in actuated:
+            if model.joints[model.getJointId(joint)].nv != 1:
+                raise RobotSpecError(f"robot {spec.name!r}: joint {joint!r} is not a 1-DoF joint")
+        model.armature[6:] = spec.armature
+        self.contact_specs: dict[str, SoleSpec | HandSpec] = {}
+        for contact in (*spec.soles, *spec.hands):
+            if not model.existFrame(contact.parent_link):
+                raise RobotSpecError(f"robot {spec.name!r}: link {contact.parent_link!r} not found")
+            parent = model.frames[model.getFrameId(contact.parent_link)]
+            placement = parent.placement * pin.SE3(np.eye(3), np.array(contact.offset))
+            model.addFrame(pin.Frame(contact.name, parent.parentJoint, placement, pin.FrameType.OP_FRAME))
+            self.contact_specs[contact.name] = contact
+        self.model = model
+        self.data = model.createData()
+        self.geometry: tuple[pin.GeometryModel, ...] = tuple(geometry)
+        self.nq, self.nv = model.nq, model.nv
+        self.n_joints = model.nv - 6
+        self.joint_names: tuple[str, ...] = tuple(actuated)
+        self.mass = float(pin.computeTotalMass(model))
+        self.effort_limit = np.array(model.effortLimit[6:], dtype=float)
+        self.position_lower = np.array(model.lowerPositionLimit[7:], dtype=float)
+        self.position_upper = np.array(model.upperPositionLimit[7:], dtype=float)
+        self.velocity_limit = np.array(model.velocityLimit[6:], dtype=float)
+        self._frame_ids = {name: model.getFrameId(name) for name in self.contact_specs}
+
+    # -- indices -----------------------------------------------------------------------------------------
+    def joint_index(self, name: str) -> int:
+        """Index of an actuated joint in the joint vector (0 .. n_joints-1); q index is this + 7."""
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise RobotSpecError(f"robot {self.spec.name!r} has no actuated joint {name!r}") from None
+
+    def group_indices(self, group: str) -> np.ndarray:
+        """Joint-vector indices of the joints of a group (``legs``, ``torso``, ``arms``, ...)."""
+        if group not in self.spec.joint_groups:
+            raise RobotSpecError(f"robot {self.spec.name!r} has no joint group {group!r}")
+        return np.array([self.joint_index(j) for j in self.spec.joint_groups[group]], dtype=int)
+
+    # -- poses -------------------------------------------------------------------------------------------
+    def joint_vector(self, angles: dict[str, float]) -> FloatArray:
+        """A joint vector with the given angles and zeros elsewhere."""
+        out = np.zeros(self.n_joints)
+        for name, value in angles.items():
+            out[self.joint_index(name)] = value
+        return out
+
+    def standing_configuration(self) -> FloatArray:
+        """The spec's standing pose with the base placed so that the soles' mean frame is the world origin.
+
+        The base orientation is set so that the mean sole is level (roll and pitch of the feet removed), the
+        base height so that the soles are at z = 0, and the horizontal position so that the point midway
+        between the sole frames is at x = y = 0 (the paper's frame {I}).
+        """
+        q = pin.neutral(self.model)
+        q[7:] = self.joint_vector(dict(self.spec.standing_pose))
+        left, right = (self.spec.soles[0].name, self.spec.soles[1].name)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        mean_rot = self.data.oMf[self._frame_ids[left]].rotation
+        base = pin.SE3(mean_rot.T, np.zeros(3))  # level the left sole
+        q[3:7] = pin.Quaternion(base.rotation).coeffs()
+        pin.framesForwardKinematics(self.model, self.data, q)
+        mid = 0.5 * (
+            self.data.oMf[self._frame_ids[left]].translation + self.data.oMf[self._frame_ids[right]].translation
+        )
+        q[:3] -= mid
+        return q
+
+    def com(self, q: FloatArray) -> FloatArray:
+        """CoM position (m) at ``q``."""
+        return np.array(pin.centerOfMass(self.model, self.data, q), dtype=float)
+
+    def frame_placement(self, q: FloatArray, frame: str) -> pin.SE3:
+        """World placement of a frame (a contact name or a URDF link) at ``q``."""
+        if not self.model.existFrame(frame):
+            raise RobotSpecError(f"robot {self.spec.name!r} has no frame {frame!r}")
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return pin.SE3(self.data.oMf[self.model.getFrameId(frame)])
+
+    # -- per tick ----------------------------------------------------------------------------------------
+    def update(self, q: FloatArray, v: FloatArray) -> ModelTerms:
+        """Compute every term of eqs. (1), (2) and (8) at (q, v).
+
+        Raises `SimulationError` on a state of the wrong size or with NaN/Inf.
+        """
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if q.shape != (self.nq,) or v.shape != (self.nv,):
+            raise SimulationError(f"state sizes {q.shape}, {v.shape}; expected ({self.nq},), ({self.nv},)")
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise SimulationError("state has NaN or Inf")
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, v)  # M, h, joint Jacobians, CoM, J_com, A_g
+        pin.updateFramePlacements(model, data)
+        rot = data.oMi[1].rotation.copy()
+        com = data.com[0].copy()
+        com_jac = data.Jcom.copy()
+        to_c, from_c = self._centroidal_transforms(rot, com_jac)
+        ag = data.Ag.copy()
+        contacts = {}
+        for name, spec in self.contact_specs.items():
+            fid = self._frame_ids[name]
+            jac6 = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            pos = data.oMf[fid].translation.copy()
+            ad = np.eye(6)
+            ad[:3, 3:] = -skew(pos - com)
+            rows = 6 if isinstance(spec, SoleSpec) else 3
+            jac = jac6[:rows].copy()
+            jac_c = jac @ from_c
+            contacts[name] = ContactKinematics(
+                name=name,
+                kind="surface" if rows == 6 else "point",
+                position=pos,
+                rotation=data.oMf[fid].rotation.copy(),
+                jacobian=jac,
+                adjoint=ad[:rows],
+                joint_jacobian=jac_c[:, 6:],
+            )
+        return ModelTerms(
+            q=q.copy(),
+            v=v.copy(),
+            mass_matrix=data.M.copy(),
+            nonlinear=data.nle.copy(),
+            com=com,
+            com_velocity=data.vcom[0].copy(),
+            com_jacobian=com_jac,
+            centroidal_map=ag,
+            centroidal_momentum=np.array(data.hg.vector, dtype=float),
+            base_rotation=rot,
+            to_centroidal=to_c,
+            from_centroidal=from_c,
+            cam_matrix=(ag[3:] @ from_c),
+            contacts=contacts,
+        )
+
+    def _centroidal_transforms(self, rot: FloatArray, com_jac: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """T_c and its closed-form inverse (see the module docstring)."""
+        nv = self.nv
+        to_c = np.eye(nv)
+        to_c[:3, :] = com_jac
+        to_c[3:6, 3:6] = rot
+        # Invert: omega_local = R^T omega_b; v_local = R^T (xdot_c - J_w omega_local - J_q qdot),
+        # using that J_com's linear-base block is R.
+        from_c = np.eye(nv)
+        rt = rot.T
+        from_c[:3, :3] = rt
+        from_c[3:6, 3:6] = rt
+        from_c[:3, 3:6] = -rt @ com_jac[:, 3:6] @ rt
+        from_c[:3, 6:] = -rt @ com_jac[:, 6:]
+        return to_c, from_c

@@ -1,0 +1,73 @@
+"""Unitree G1 (``g1_29dof_rev_1_0.urdf`` of `example-robot-data`): 1.3 m, 35 kg, 29 actuated joints.
+
+This spec exists so that nothing downstream is Talos-specific: it loads, builds both models and passes the
+same consistency tests. Choices:
+
+- **Locked joints.** None: the URDF's 29 joints are all actuated.
+- **Sole.** The URDF models each foot by four 5 mm spheres at x ∈ {-0.05, 0.12}, y = ±0.025..0.03, z = -0.03
+  in ``*_ankle_roll_link``; the sole frame is put 0.035 m below that link (the spheres' bottom) and the
+  rectangle spans those spheres: x from -0.05 to 0.12 m, y ±0.03 m.
+- **Hand contact.** The origin of ``*_wrist_yaw_link`` shifted 0.1 m along its x axis (the forearm axis),
+  with a 2 cm sphere; the hand links' collision geometry is replaced by it.
+- **Elbow.** ``*_elbow_joint`` (range [-1.047, 2.094] rad); the shoulder-centre (``*_shoulder_yaw_link``
+  origin) to hand-contact distance peaks at 1.342 rad, the straight arm (checked in ``tests/test_robots.py``).
+- **Armature.** 0.01 kg m² (no rotor data ships with the URDF; a typical reflected inertia of its actuators).
+- **Standing pose.** Knees bent by 0.3 rad, hip and ankle pitch sharing the bend.
+"""
+
+from __future__ import annotations
+
+from upright.robots.data import package_dirs, robot_file
+from upright.robots.spec import HandSpec, RobotSpec, SoleSpec
+
+_LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+_ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
+
+
+def _sole(side: str) -> SoleSpec:
+    return SoleSpec(
+        name=f"{side}_foot",
+        parent_link=f"{side}_ankle_roll_link",
+        offset=(0.0, 0.0, -0.035),
+        x_range=(-0.05, 0.12),
+        y_range=(-0.03, 0.03),
+    )
+
+
+def _hand(side: str) -> HandSpec:
+    return HandSpec(
+        name=f"{side}_hand",
+        parent_link=f"{side}_wrist_yaw_link",
+        offset=(0.1, 0.0, 0.0),
+        radius=0.02,
+        replaces_collision_of=(f"{side}_wrist_yaw_link", f"{side}_hand_palm_link"),
+    )
+
+
+def g1() -> RobotSpec:
+    standing = {}
+    for side in ("left", "right"):
+        standing[f"{side}_hip_pitch_joint"] = -0.15
+        standing[f"{side}_knee_joint"] = 0.3
+        standing[f"{side}_ankle_pitch_joint"] = -0.15
+        standing[f"{side}_elbow_joint"] = 0.5
+    standing["left_shoulder_roll_joint"] = 0.15
+    standing["right_shoulder_roll_joint"] = -0.15
+    return RobotSpec(
+        name="g1",
+        urdf=robot_file("g1_description/urdf/g1_29dof_rev_1_0.urdf"),
+        package_dirs=package_dirs(),
+        soles=(_sole("left"), _sole("right")),
+        hands=(_hand("left"), _hand("right")),
+        locked_joints={},
+        joint_groups={
+            "legs": tuple(f"{s}_{j}_joint" for s in ("left", "right") for j in _LEG),
+            "torso": ("waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint"),
+            "arms": tuple(f"{s}_{j}_joint" for s in ("left", "right") for j in _ARM),
+        },
+        elbows=("left_elbow_joint", "right_elbow_joint"),
+        elbow_straight=1.342,
+        shoulder_links=("left_shoulder_yaw_link", "right_shoulder_yaw_link"),
+        standing_pose=standing,
+        armature=0.01,
+    )

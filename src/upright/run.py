@@ -1,0 +1,89 @@
+"""One closed-loop run: measure, control, step, record, until the run's duration.
+
+The loop is the same for every controller: anything with ``command(terms) -> object with .tau`` runs in it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from upright.model import ModelTerms, RobotModel
+from upright.sim.simulator import Simulator
+
+
+class _Command(Protocol):
+    @property
+    def tau(self) -> np.ndarray: ...
+
+
+class Controller(Protocol):
+    def command(self, terms: ModelTerms) -> _Command: ...
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """One row per control tick.
+
+    Attributes:
+        t: time (s) at the start of the tick.
+        q, v: measured state fed to the controller (Pinocchio convention).
+        tau: joint torques sent (N m).
+        com: CoM of the true state (m, world).
+        contact_bodies: per tick, the robot bodies touching the environment, sorted, joined by ``,``.
+        wall_time: seconds of wall clock the loop took (controller + physics + video).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    com: np.ndarray
+    contact_bodies: tuple[str, ...]
+    wall_time: float
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(
+            path,
+            t=self.t,
+            q=self.q,
+            v=self.v,
+            tau=self.tau,
+            com=self.com,
+            contact_bodies=np.array(self.contact_bodies),
+        )
+
+
+def simulate(
+    sim: Simulator,
+    robot: RobotModel,
+    controller: Controller,
+    duration: float,
+    *,
+    on_tick: Callable[[], None] | None = None,
+) -> RunLog:
+    """Run ``controller`` on ``sim`` from its current state for ``duration`` seconds."""
+    n = int(round(duration / sim.control_dt))
+    t = np.empty(n)
+    q = np.empty((n, robot.nq))
+    v = np.empty((n, robot.nv))
+    tau = np.empty((n, robot.n_joints))
+    com = np.empty((n, 3))
+    bodies: list[str] = []
+    start = time.perf_counter()
+    for k in range(n):
+        measured = sim.measure()
+        terms = robot.update(measured.q, measured.v)
+        cmd = controller.command(terms)
+        t[k], q[k], v[k], tau[k] = sim.t, measured.q, measured.v, cmd.tau
+        com[k] = robot.com(sim.state.q)
+        bodies.append(",".join(sorted(sim.touching_bodies())))
+        if on_tick is not None:
+            on_tick()
+        sim.step(cmd.tau)
+    return RunLog(t=t, q=q, v=v, tau=tau, com=com, contact_bodies=tuple(bodies), wall_time=time.perf_counter() - start)

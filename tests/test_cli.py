@@ -1,0 +1,80 @@
+"""The command line as a user meets it: real processes, exit codes, one-line errors, files that open."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import pytest
+
+
+def _upright(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "upright.cli", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        timeout=300,
+    )
+
+
+def _one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("upright: error: ")
+    assert pattern in lines[0], lines[0]
+
+
+def test_export_mjcf_opens_in_mujoco(tmp_path: Path) -> None:
+    out = tmp_path / "scene.xml"
+    result = _upright("export-mjcf", "wall", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert str(out) in result.stdout
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert model.nu == model.nv - 6 and model.neq == 0
+    assert model.geom("wall").size[0] > 0
+
+
+def test_unknown_robot_scene_and_missing_data(tmp_path: Path) -> None:
+    _one_line_error(
+        _upright("export-mjcf", "wall", "-o", str(tmp_path / "a.xml"), "--robot", "toro"),
+        "unknown robot 'toro'",
+    )
+    _one_line_error(_upright("hold", "stairs"), "unknown scene 'stairs'")
+    _one_line_error(_upright("hold", "wall", "--duration", "-1"), "--duration")
+    empty = tmp_path / "erd"
+    _one_line_error(_upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "has no robots/ folder")
+    (empty / "robots").mkdir(parents=True)
+    _one_line_error(_upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "URDF not found")
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    _one_line_error(_upright("export-mjcf", "wall", "-o", str(blocker / "x.xml")), "cannot write")
+
+
+@pytest.mark.slow
+def test_hold_writes_its_summary_and_log(tmp_path: Path) -> None:
+    result = _upright("hold", "wall", "--duration", "0.3", "--out", str(tmp_path), "--no-video")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["held"] is True
+    assert summary["max_torque_ratio"] <= 1.0
+    assert (tmp_path / "log.npz").is_file()
+
+
+@pytest.mark.slow
+def test_hold_renders_a_video_and_a_frame(tmp_path: Path) -> None:
+    import imageio.v2 as imageio
+
+    result = _upright("hold", "chair", "--duration", "0.5", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    reader = imageio.get_reader(tmp_path / "video.mp4")
+    assert reader.count_frames() == 15  # 0.5 s at 30 frames per second
+    frame = imageio.imread(tmp_path / "frame.png")
+    assert frame.shape == (540, 960, 3)
+    assert frame.std() > 10.0  # a picture, not a blank image
+    assert str(tmp_path / "video.mp4") in result.stdout

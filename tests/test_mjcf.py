@@ -1,0 +1,113 @@
+"""The generated MJCF: torque motors only, no constraints that hold the robot, contact geometry from the spec."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+
+from upright.errors import SceneError, SimulationError
+from upright.model import RobotModel
+from upright.sim.mjcf import ENV_CONAFFINITY, ENV_CONTYPE, SOLE_THICKNESS, PhysicsConfig, build_mjcf
+from upright.sim.scene import ChairConfig, SceneConfig, WallConfig, scene_config
+
+
+@pytest.mark.parametrize("kind", ["floor", "wall", "chair"])
+def test_only_plain_motors_and_no_equality(robot: RobotModel, kind: str) -> None:
+    xml = build_mjcf(robot, scene_config(kind))
+    root = ET.fromstring(xml)
+    assert root.find("equality") is None
+    assert not {e.tag for e in root.iter()} & {"weld", "connect", "position", "velocity", "general", "mocap"}
+    actuators = list(root.find("actuator"))  # type: ignore[arg-type]
+    assert {a.tag for a in actuators} == {"motor"}
+    m = mujoco.MjModel.from_xml_string(xml)
+    assert m.neq == 0
+    assert m.nu == m.nv - 6 == robot.n_joints
+    assert m.njnt == robot.n_joints + 1 and m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    np.testing.assert_array_equal(m.actuator_gaintype, mujoco.mjtGain.mjGAIN_FIXED)
+    np.testing.assert_array_equal(m.actuator_biastype, mujoco.mjtBias.mjBIAS_NONE)
+    np.testing.assert_array_equal(m.actuator_dyntype, mujoco.mjtDyn.mjDYN_NONE)
+    np.testing.assert_allclose(m.actuator_gainprm[:, 0], 1.0)
+    np.testing.assert_allclose(m.actuator_biasprm, 0.0)
+    np.testing.assert_allclose(m.actuator_gear[:, 0], 1.0)
+    np.testing.assert_array_equal(m.actuator_trntype, mujoco.mjtTrn.mjTRN_JOINT)
+
+
+def test_soles_and_hands_match_the_spec(robot: RobotModel) -> None:
+    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("floor")))
+    d = mujoco.MjData(m)
+    for sole in robot.spec.soles:
+        g = m.geom(sole.name)
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_BOX
+        lx, ly = sole.size
+        np.testing.assert_allclose(g.size, [lx / 2, ly / 2, SOLE_THICKNESS / 2])
+    for hand in robot.spec.hands:
+        g = m.geom(hand.name)
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+        np.testing.assert_allclose(g.size[0], hand.radius)
+    # At the standing pose the sole boxes' bottom faces lie on the floor and span the spec's rectangles.
+    from upright.sim.simulator import Simulator
+
+    sim = Simulator(robot, scene_config("floor"))
+    sim.reset(robot.standing_configuration())
+    d = sim.data
+    for sole in robot.spec.soles:
+        g = m.geom(sole.name).id
+        corners = []
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                local = np.array([sx, sy, -1.0]) * m.geom_size[g]
+                corners.append(d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3) @ local)
+        corners_arr = np.array(corners)
+        np.testing.assert_allclose(corners_arr[:, 2], 0.0, atol=1e-6)
+        site = d.site(sole.name).xpos
+        np.testing.assert_allclose(corners_arr[:, 0].min() - site[0], sole.x_range[0], atol=1e-6)
+        np.testing.assert_allclose(corners_arr[:, 0].max() - site[0], sole.x_range[1], atol=1e-6)
+
+
+def test_robot_does_not_collide_with_itself(robot: RobotModel) -> None:
+    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("chair")))
+    robot_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    env_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
+    assert len(robot_geoms) > 2 * robot.n_joints // 3  # links carry collision shapes, not only feet and hands
+    for a in robot_geoms:
+        for b in robot_geoms:
+            assert not (m.geom_contype[a] & m.geom_conaffinity[b])
+        for b in env_geoms:
+            assert m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]
+    visual = [g for g in range(m.ngeom) if m.geom_group[g] == 2]
+    assert visual and all(m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 for g in visual)
+
+
+def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
+    wall = SceneConfig(kind="wall", wall=WallConfig(distance=0.65), hand_friction=0.45)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, wall))
+    g = m.geom("wall")
+    assert g.pos[0] - g.size[0] == pytest.approx(0.65)
+    assert g.friction[0] == pytest.approx(0.45)
+    assert m.geom_contype[g.id] == ENV_CONTYPE and m.geom_conaffinity[g.id] == ENV_CONAFFINITY
+    chair = SceneConfig(kind="chair", chair=ChairConfig(seat_height=0.5, seat_front=-0.2, armrests=False))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, chair))
+    seat = m.geom("seat")
+    assert seat.pos[2] + seat.size[2] == pytest.approx(0.5)
+    assert seat.pos[0] + seat.size[0] == pytest.approx(-0.2)
+    with pytest.raises(KeyError):
+        m.geom("armrest_left")
+
+
+def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
+    physics = PhysicsConfig(timestep=0.0005, joint_friction_scale=0.0, mass_scale=1.1)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, scene_config("floor"), physics))
+    assert m.opt.timestep == pytest.approx(0.0005)
+    np.testing.assert_allclose(m.dof_frictionloss, 0.0)
+    assert float(np.sum(m.body_mass)) == pytest.approx(1.1 * talos.mass)
+    with pytest.raises(SimulationError, match="timestep"):
+        PhysicsConfig(timestep=0.002)
+    with pytest.raises(SceneError, match="scene.wall.distance"):
+        WallConfig(distance=-1.0)
+    with pytest.raises(SceneError, match="unknown scene"):
+        scene_config("ramp")
+    with pytest.raises(SceneError, match="unknown scene key"):
+        scene_config("wall", wall_distance=0.5)
