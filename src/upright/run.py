@@ -1,6 +1,6 @@
 """One closed-loop run: measure, control, step, record, until the run's duration.
 
-The loop is the same for every controller: anything with ``command(terms) -> object with .tau`` runs in it.
+The loop is the same for every controller: anything with ``command(terms, t) -> object with .tau`` runs in it.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ class _Command(Protocol):
 
 
 class Controller(Protocol):
-    def command(self, terms: ModelTerms) -> _Command: ...
+    def command(self, terms: ModelTerms, t: float) -> _Command: ...
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ def simulate(
     for k in range(n):
         measured = sim.measure()
         terms = robot.update(measured.q, measured.v)
-        cmd = controller.command(terms)
+        cmd = controller.command(terms, measured.t)
         t[k], q[k], v[k], tau[k] = sim.t, measured.q, measured.v, cmd.tau
         com[k] = robot.com(sim.state.q)
         bodies.append(",".join(sorted(sim.touching_bodies())))

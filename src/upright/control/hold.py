@@ -55,7 +55,7 @@ class HoldController:
         self.kd = g.damping_per_effort * robot.effort_limit
         self.soles = tuple(s.name for s in robot.spec.soles)
 
-    def command(self, terms: ModelTerms) -> HoldCommand:
+    def command(self, terms: ModelTerms, t: float = 0.0) -> HoldCommand:
         jac = np.vstack([terms.contacts[name].jacobian for name in self.soles])  # 12 x nv
         h = terms.nonlinear
         f = np.linalg.lstsq(jac[:, :6].T, h[:6], rcond=None)[0]

@@ -19,7 +19,9 @@ What is simulated, and nothing else:
 Contact model (documented defaults of `PhysicsConfig`): pyramidal friction cones, ``condim`` 3 (sliding
 friction; a sole's four corner contacts make its torsional friction), ``solref = (0.004, 1)`` (a 4 ms
 critically damped contact: stiff enough that 45 kg on a sole sinks about a millimetre, and at least twice the
-1 ms timestep as MuJoCo requires), ``solimp = (0.95, 0.99, 0.001)``. The friction of a contact is the
+1 ms timestep as MuJoCo requires), ``solimp = (0.99, 0.999, 0.001)``: MuJoCo's soft contacts let a loaded
+contact creep, and this impedance keeps the creep of a hand pushing on a wall under 2 mm in 5 s (MuJoCo's default
+(0.9, 0.95) lets it creep 6 mm). The friction of a contact is the
 environment geom's (robot geoms have lower priority), so the scene config alone sets it. The integrator is
 ``implicitfast`` at 1 ms.
 """
@@ -59,7 +61,7 @@ class PhysicsConfig:
 
     timestep: float = 0.001
     solref: tuple[float, float] = (0.004, 1.0)
-    solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
     joint_friction_scale: float = 1.0
     mass_scale: float = 1.0
 

@@ -1,0 +1,197 @@
+"""Contacts as the wrench QP sees them: linear inequality rows ``A w <= b`` on one contact's wrench.
+
+Wrenches are those the environment applies **to the robot**, world-aligned, at the contact point: a surface
+contact (foot) has ``w = (f, m)`` in R^6 with the moment about the sole frame origin, a point contact (hand)
+has ``w = f`` in R^3.
+
+`SurfaceContact` (Caron et al. 2015's conditions, with the linearized inner friction pyramid):
+
+- normal force ``f_n >= f_min`` (unilateral with a minimum) and ``f_n <= f_max`` (used to release);
+- friction ``|f_t1|, |f_t2| <= mu / sqrt(2) f_n`` (the pyramid inscribed in the cone);
+- centre of pressure inside the sole rectangle: ``x_min f_n <= -m_t2 <= x_max f_n``, ``y_min f_n <= m_t1 <=
+  y_max f_n`` (sole-frame components);
+- torsion ``|m_n| <= mu_t f_n``.
+
+`PointContact`: ``f_min <= f_n <= f_max`` along the surface normal and the inscribed friction pyramid.
+
+Each contact can be released smoothly (`Contact.release`): its maximum normal force ramps from the normal force
+it carried to zero over the release time, its minimum to zero at once; `is_released` then tells the WBC to
+drop it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from upright.errors import UprightError
+from upright.robots.spec import SoleSpec
+
+
+class ContactError(UprightError):
+    """A contact was configured with impossible limits."""
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """Limits of one contact.
+
+    Attributes:
+        friction: Coulomb friction coefficient mu of the surface (the pyramid uses mu / sqrt(2)).
+        min_normal_force: smallest normal force (N) while the contact is held.
+        max_normal_force: largest normal force (N); the paper uses 1000 N for hands in simulation, 50 N on
+            hardware.
+        torsion_coefficient: mu_t (m), the largest |torsional moment| per newton of normal force (surfaces only).
+    """
+
+    friction: float
+    min_normal_force: float = 10.0
+    max_normal_force: float = 1e4
+    torsion_coefficient: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.friction <= 0.0:
+            raise ContactError(f"contact friction must be positive, got {self.friction}")
+        if not (0.0 <= self.min_normal_force <= self.max_normal_force):
+            raise ContactError(
+                f"contact normal force limits must satisfy 0 <= min ({self.min_normal_force}) "
+                f"<= max ({self.max_normal_force})"
+            )
+        if self.torsion_coefficient < 0.0:
+            raise ContactError("contact torsion_coefficient must be >= 0")
+
+
+def _tangents(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors completing ``normal`` to a right-handed frame."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(normal, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(normal, t1)
+
+
+class Contact:
+    """Common state of a contact: its limits and its release ramp."""
+
+    size: int = 0  # wrench dimension
+
+    def __init__(self, name: str, config: ContactConfig) -> None:
+        self.name = name
+        self.config = config
+        self._release_start: float | None = None
+        self._release_time = 0.0
+        self._release_from = 0.0
+
+    def release(self, t: float, duration: float, current_normal_force: float) -> None:
+        """Start releasing at time ``t`` (s): the maximum normal force falls linearly from
+        ``current_normal_force`` (N) to zero over ``duration`` (s)."""
+        if duration < 0.0:
+            raise ContactError("release duration must be >= 0")
+        self._release_start = t
+        self._release_time = duration
+        self._release_from = max(0.0, min(current_normal_force, self.config.max_normal_force))
+
+    @property
+    def releasing(self) -> bool:
+        return self._release_start is not None
+
+    def normal_force_bounds(self, t: float) -> tuple[float, float]:
+        """(min, max) normal force (N) at time ``t``."""
+        c = self.config
+        if self._release_start is None:
+            return c.min_normal_force, c.max_normal_force
+        if self._release_time <= 0.0:
+            return 0.0, 0.0
+        left = 1.0 - (t - self._release_start) / self._release_time
+        return 0.0, self._release_from * min(1.0, max(0.0, left))
+
+    def is_released(self, t: float) -> bool:
+        """True once a release has run its course."""
+        return self._release_start is not None and t >= self._release_start + self._release_time - 1e-12
+
+    def rows(self, rotation: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)`` with ``A w <= b`` for this contact's world-aligned wrench ``w``."""
+        raise NotImplementedError
+
+    def normal_force(self, wrench: np.ndarray, rotation: np.ndarray) -> float:
+        """The normal force (N) of a world-aligned wrench of this contact, whose frame has ``rotation``."""
+        raise NotImplementedError
+
+
+class SurfaceContact(Contact):
+    """A foot: 6D wrench at the sole frame, limits of the module docstring."""
+
+    size = 6
+
+    def __init__(self, name: str, sole: SoleSpec, config: ContactConfig) -> None:
+        super().__init__(name, config)
+        self.sole = sole
+        mu = config.friction / math.sqrt(2.0)
+        (x0, x1), (y0, y1) = sole.x_range, sole.y_range
+        mt = config.torsion_coefficient
+        # Rows on the local wrench (fx, fy, fz, mx, my, mz), sole frame; bounds come per tick.
+        self._local = np.array(
+            [
+                [0, 0, -1, 0, 0, 0],  # -fz <= -f_min
+                [0, 0, 1, 0, 0, 0],  # fz <= f_max
+                [1, 0, -mu, 0, 0, 0],
+                [-1, 0, -mu, 0, 0, 0],
+                [0, 1, -mu, 0, 0, 0],
+                [0, -1, -mu, 0, 0, 0],
+                [0, 0, x0, 0, 1, 0],  # x_min fz + my <= 0  (CoP_x = -my / fz >= x_min)
+                [0, 0, -x1, 0, -1, 0],  # -my <= x_max fz
+                [0, 0, y0, -1, 0, 0],  # y_min fz <= mx    (CoP_y = mx / fz)
+                [0, 0, -y1, 1, 0, 0],  # mx <= y_max fz
+                [0, 0, -mt, 0, 0, 1],
+                [0, 0, -mt, 0, 0, -1],
+            ],
+            dtype=float,
+        )
+
+    def rows(self, rotation: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.normal_force_bounds(t)
+        rt = np.zeros((6, 6))
+        rt[:3, :3] = rotation.T
+        rt[3:, 3:] = rotation.T
+        b = np.zeros(len(self._local))
+        b[0], b[1] = -lo, hi
+        return self._local @ rt, b
+
+    def normal_force(self, wrench: np.ndarray, rotation: np.ndarray) -> float:
+        return float(rotation[:, 2] @ wrench[:3])
+
+
+class PointContact(Contact):
+    """A hand: 3D force at a point on a surface with outward normal ``normal`` (world frame, pointing from
+    the surface into the robot)."""
+
+    size = 3
+
+    def __init__(self, name: str, normal: np.ndarray, config: ContactConfig) -> None:
+        super().__init__(name, config)
+        n = np.asarray(normal, dtype=float)
+        if n.shape != (3,) or not np.isfinite(n).all() or np.linalg.norm(n) < 1e-9:
+            raise ContactError(f"contact {name!r}: normal must be a non-zero 3-vector")
+        self.normal = n / np.linalg.norm(n)
+        t1, t2 = _tangents(self.normal)
+        mu = config.friction / math.sqrt(2.0)
+        self._world = np.array(
+            [
+                -self.normal,
+                self.normal,
+                t1 - mu * self.normal,
+                -t1 - mu * self.normal,
+                t2 - mu * self.normal,
+                -t2 - mu * self.normal,
+            ]
+        )
+
+    def rows(self, rotation: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.normal_force_bounds(t)
+        b = np.zeros(6)
+        b[0], b[1] = -lo, hi
+        return self._world, b
+
+    def normal_force(self, wrench: np.ndarray, rotation: np.ndarray) -> float:
+        return float(self.normal @ wrench)

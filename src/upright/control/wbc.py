@@ -1,0 +1,300 @@
+"""Passivity-based whole-body control for multi-contact balance (Sec. II-B; Henze et al., IJRR 2016).
+
+Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c, omega_b)`` (model.py):
+
+1. Commanded motion (3). The task-space command is the CoM and base motion of the reference, zero velocity
+   of every contact, and the reference rates of the free joints; ``(v_c, qdot)^cmd`` solves
+   ``[J'; S_f] qdot = [-Ad v_c^cmd; qdot_f^cmd]`` in the least-squares sense (J' is not square with point
+   contacts), and likewise for the accelerations (the drift ``Jdot nu`` of the contacts is neglected: second
+   order in the commanded velocity).
+2. Feedforward (6), (7). One recursive Newton-Euler pass at the commanded motion, mapped to the paper's
+   coordinates by ``T_c^{-T}``, gives both parts at once: its first six rows are ``w_c^ff - w_g`` (gravity acts
+   only on the CoM coordinates there) and its last n rows ``tau_ff``. Pinocchio evaluates the Coriolis term at
+   the commanded velocity, ``C(q, v^cmd) v^cmd``, where PD+ uses ``C(q, v) v^cmd``; they differ by a term
+   bilinear in the velocity errors.
+3. CoM impedance (5): ``w_c^imp = (K_c (x_c - x_c^cmd) + D_c (xdot_c - xdot_c^cmd),
+   tau_r + B_b (omega_b - omega_b^cmd))`` with the quaternion spring `rotational_spring`. It enters the
+   desired wrench as a restoring term, ``w_d = w_c^ff - w_g - w_c^imp``: with the impedance defined as in (5),
+   this is the sign that makes the closed loop (4) passive (the printed eq. (6) shows ``+ w_c^imp``).
+4. Wrench distribution (6) with torque limits (22): `WrenchDistribution`.
+5. Torques (7): ``tau = tau_ff - J'^T w_ct - S_f^T tau_f^imp``, clipped to ``tau_bar`` (never exceeded even on a
+   fallback). When the QP fails, the last optimal distribution of the same contact set is used; when there is
+   none, the declared fallback is a damping-only torque ``-D_f qdot``. The joint impedance
+   ``tau_f^imp = K_f (q - q^cmd) + D_f (qdot - qdot^cmd)`` acts on the free joints: those in no contact chain
+   (the torso, an arm whose hand is off; a leg whose foot is down and an arm whose hand pushes are contact
+   chains). An arm whose hand is a point contact keeps 4 of its 7 degrees of freedom free; their impedance is
+   applied through the null space projector of the hand's arm Jacobian, ``N^T tau_imp``, so it shapes the
+   elbow's swivel without pushing on the contact.
+
+Contacts are added with `add_contact` and released with `release` (a ramp of the maximum normal force,
+contacts.py); a released contact is dropped and its chain joints join the free set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from upright.control.contacts import Contact, PointContact, SurfaceContact
+from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
+from upright.errors import UprightError
+from upright.model import ModelTerms, RobotModel
+
+
+class WbcError(UprightError):
+    """The WBC was given an unknown contact or an inconsistent reference."""
+
+
+def rotational_spring(rotation: np.ndarray, rotation_cmd: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """tau_r of (5): the energy-consistent quaternion spring of Ott et al. (2011), world frame (N m).
+
+    With ``(eta, eps)`` the unit quaternion of ``R_cmd^T R`` (eta >= 0) and ``Sigma = diag(stiffness)`` in the
+    base frame, the potential ``V = 2 eps^T Sigma eps`` gives the base-frame torque ``2 E^T Sigma eps`` with
+    ``E = eta I - [eps]x``. It is zero at the reference and, for a small error angle theta about an axis a,
+    ``R Sigma theta a``: the spring wrench that -w_imp turns into a restoring moment.
+    """
+    quat = pin.Quaternion(rotation_cmd.T @ rotation)
+    if quat.w < 0.0:
+        quat = pin.Quaternion(-quat.w, -quat.x, -quat.y, -quat.z)
+    eta = quat.w
+    eps = np.array([quat.x, quat.y, quat.z])
+    e = eta * np.eye(3) - pin.skew(eps)
+    return rotation @ (2.0 * e.T @ (stiffness * eps))
+
+
+@dataclass(frozen=True)
+class WbcConfig:
+    """Gains and limits of the whole-body controller.
+
+    Attributes:
+        com_stiffness: K_c, diagonal (N/m) per world axis.
+        com_damping: D_c (N s/m).
+        base_stiffness: Sigma_b, diagonal in the base frame (N m/rad).
+        base_damping: B_b (N m s/rad), world axes.
+        joint_stiffness_per_effort: K_f,i = this x effort limit_i (1/rad).
+        joint_damping_per_effort: D_f,i = this x effort limit_i (s/rad).
+        torque_limit_fraction: tau_bar as a fraction of the URDF effort limits; the paper uses 75 %.
+        release_time: default duration (s) of a contact's release ramp.
+        qp: weights of the wrench QP.
+    """
+
+    com_stiffness: tuple[float, float, float] = (1500.0, 1500.0, 1500.0)
+    com_damping: tuple[float, float, float] = (300.0, 300.0, 300.0)
+    base_stiffness: tuple[float, float, float] = (400.0, 400.0, 400.0)
+    base_damping: tuple[float, float, float] = (40.0, 40.0, 40.0)
+    joint_stiffness_per_effort: float = 4.0
+    joint_damping_per_effort: float = 0.15
+    torque_limit_fraction: float = 0.75
+    release_time: float = 0.2
+    qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
+
+    def __post_init__(self) -> None:
+        gains = (*self.com_stiffness, *self.com_damping, *self.base_stiffness, *self.base_damping)
+        if min(gains) < 0.0 or self.joint_stiffness_per_effort < 0.0 or self.joint_damping_per_effort < 0.0:
+            raise WbcError("WBC gains must be >= 0")
+        if not (0.0 < self.torque_limit_fraction <= 1.0):
+            raise WbcError("torque_limit_fraction must be in (0, 1]")
+
+
+@dataclass(frozen=True)
+class WbcReference:
+    """What the WBC tracks (superscript *cmd* in the paper), world frame, SI units.
+
+    Attributes:
+        com, com_velocity, com_acceleration: x_c^cmd and its derivatives.
+        base_rotation: R_b^cmd; base_angular_velocity: omega_b^cmd; base_angular_acceleration: its derivative.
+        joint_positions, joint_velocities, joint_accelerations: posture of the free joints (n each; entries of
+            joints in a contact chain are ignored).
+    """
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    base_rotation: np.ndarray
+    base_angular_velocity: np.ndarray
+    base_angular_acceleration: np.ndarray
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    joint_accelerations: np.ndarray
+
+    @staticmethod
+    def hold(com: np.ndarray, base_rotation: np.ndarray, joint_positions: np.ndarray) -> WbcReference:
+        """A constant reference."""
+        z3, zn = np.zeros(3), np.zeros(len(joint_positions))
+        return WbcReference(
+            np.asarray(com, float),
+            z3,
+            z3,
+            np.asarray(base_rotation, float),
+            z3,
+            z3,
+            np.asarray(joint_positions, float),
+            zn,
+            zn,
+        )
+
+
+@dataclass(frozen=True)
+class WbcResult:
+    """One tick of the WBC, with what logs and plots need.
+
+    Attributes:
+        tau: joint torques sent (N m).
+        torque_ratio: |tau| / URDF effort limit per joint.
+        desired_wrench: w_d = w_c^ff - w_g - w_c^imp (N, N m about the CoM, world).
+        impedance_wrench: w_c^imp of (5).
+        qp: the wrench QP's solution (status, contact wrenches, realized CoM wrench Ad^T w, timing).
+        active_contacts: contacts in the QP this tick.
+        releasing: contacts being released.
+        free_joints: indices of the joints under joint impedance.
+        tau_clipped: whether the final clip to tau_bar changed a torque (only on a fallback).
+    """
+
+    tau: np.ndarray
+    torque_ratio: np.ndarray
+    desired_wrench: np.ndarray
+    impedance_wrench: np.ndarray
+    qp: WrenchSolution
+    active_contacts: tuple[str, ...]
+    releasing: tuple[str, ...]
+    free_joints: np.ndarray
+    tau_clipped: bool
+
+
+class PassivityWbc:
+    """The whole-body controller of the module docstring."""
+
+    def __init__(self, robot: RobotModel, config: WbcConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config or WbcConfig()
+        c = self.config
+        self.kf = c.joint_stiffness_per_effort * robot.effort_limit
+        self.df = c.joint_damping_per_effort * robot.effort_limit
+        self.tau_limit = c.torque_limit_fraction * robot.effort_limit
+        self.qp = WrenchDistribution(c.qp)
+        self.contacts: dict[str, Contact] = {}
+        self._last: WbcResult | None = None
+        self._chains = {name: self._chain(name) for name in robot.contact_specs}
+        self._rnea_data = robot.model.createData()
+        self._rotations: dict[str, np.ndarray] = {}
+
+    def _chain(self, contact: str) -> np.ndarray:
+        """Joint indices between the base and a contact, within its limb's group (legs or arms)."""
+        model = self.robot.model
+        spec = self.robot.contact_specs[contact]
+        group = "legs" if spec in self.robot.spec.soles else "arms"
+        limb = set(self.robot.spec.joint_groups[group])
+        fid = model.getFrameId(contact)
+        support = model.supports[model.frames[fid].parentJoint]
+        return np.array([self.robot.joint_index(model.names[j]) for j in support if model.names[j] in limb], int)
+
+    # -- contact set -------------------------------------------------------------------------------------
+    def add_contact(self, contact: Contact) -> None:
+        if contact.name not in self.robot.contact_specs:
+            raise WbcError(f"unknown contact {contact.name!r} (known: {', '.join(self.robot.contact_specs)})")
+        if isinstance(contact, SurfaceContact) != (contact.size == 6):
+            raise WbcError(f"contact {contact.name!r} has an inconsistent type")
+        self.contacts[contact.name] = contact
+
+    def release(self, name: str, t: float, duration: float | None = None) -> None:
+        """Start releasing contact ``name`` at time ``t`` over ``duration`` (default: config.release_time)."""
+        if name not in self.contacts:
+            raise WbcError(f"contact {name!r} is not active")
+        contact = self.contacts[name]
+        normal = 0.0
+        if self._last is not None and name in self._last.qp.wrenches:
+            normal = contact.normal_force(self._last.qp.wrenches[name], self._rotations[name])
+        contact.release(t, self.config.release_time if duration is None else duration, normal)
+
+    # -- per tick ----------------------------------------------------------------------------------------
+    def command(self, terms: ModelTerms, reference: WbcReference, t: float) -> WbcResult:
+        robot = self.robot
+        for name in [n for n, c in self.contacts.items() if c.is_released(t)]:
+            del self.contacts[name]
+        contacts = list(self.contacts.values())
+        kin = [terms.contacts[c.name] for c in contacts]
+        n = robot.n_joints
+        in_chain = np.zeros(n, bool)
+        for c in contacts:
+            in_chain[self._chains[c.name]] = True
+        free = np.flatnonzero(~in_chain)
+
+        # (3): commanded motion in Pinocchio's coordinates.
+        nu_cmd, nudot_cmd = self._commanded_motion(terms, reference, kin, free)
+        # (6), (7): feedforward from one RNEA pass, mapped by T_c^{-T}.
+        generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
+        mapped = terms.from_centroidal.T @ generalized
+        w_ff_minus_g, tau_ff = mapped[:6], mapped[6:]
+        # (5): CoM impedance.
+        cfg = self.config
+        w_imp = np.concatenate(
+            [
+                np.asarray(cfg.com_stiffness) * (terms.com - reference.com)
+                + np.asarray(cfg.com_damping) * (terms.com_velocity - reference.com_velocity),
+                rotational_spring(terms.base_rotation, reference.base_rotation, np.asarray(cfg.base_stiffness))
+                + np.asarray(cfg.base_damping) * (terms.base_rotation @ terms.v[3:6] - reference.base_angular_velocity),
+            ]
+        )
+        desired = w_ff_minus_g - w_imp
+        # Joint impedance on the free joints, and through the null space for point-contact arms.
+        tau_imp = self.kf * (terms.q[7:] - reference.joint_positions) + self.df * (
+            terms.v[6:] - reference.joint_velocities
+        )
+        s_tau_imp = np.zeros(n)
+        s_tau_imp[free] = tau_imp[free]
+        for contact, k in zip(contacts, kin, strict=True):
+            if isinstance(contact, PointContact):
+                chain = self._chains[contact.name]
+                jac = k.jacobian[:, 6 + chain]
+                null = np.eye(len(chain)) - np.linalg.pinv(jac, rcond=1e-6) @ jac
+                s_tau_imp[chain] += null.T @ tau_imp[chain]
+        tau0 = tau_ff - s_tau_imp
+        jprime = np.vstack([k.joint_jacobian for k in kin]) if kin else np.zeros((0, n))
+        solution = self.qp.solve(
+            contacts, [k.adjoint for k in kin], [k.rotation for k in kin], jprime, desired, tau0, self.tau_limit, t
+        )
+        if solution.status is QpStatus.FALLBACK_ZERO:
+            tau = -self.df * terms.v[6:]  # declared fallback without any feasible distribution: damping only
+        else:
+            tau = tau0 - jprime.T @ solution.vector  # (7)
+        self._rotations = {k.name: k.rotation for k in kin}
+        clipped = np.clip(tau, -self.tau_limit, self.tau_limit)
+        result = WbcResult(
+            tau=clipped,
+            torque_ratio=np.abs(clipped) / robot.effort_limit,
+            desired_wrench=desired,
+            impedance_wrench=w_imp,
+            qp=solution,
+            active_contacts=tuple(c.name for c in contacts),
+            releasing=tuple(c.name for c in contacts if c.releasing),
+            free_joints=free,
+            tau_clipped=bool(np.any(clipped != tau)),
+        )
+        self._last = result
+        return result
+
+    def _commanded_motion(
+        self, terms: ModelTerms, ref: WbcReference, kin: list, free: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """nu^cmd and nudot^cmd from the task-space command by (3)."""
+        n = self.robot.n_joints
+        vc = np.concatenate([ref.com_velocity, ref.base_angular_velocity])
+        ac = np.concatenate([ref.com_acceleration, ref.base_angular_acceleration])
+        rows = [k.joint_jacobian for k in kin]
+        rhs_v = [-(k.adjoint @ vc) for k in kin]
+        rhs_a = [-(k.adjoint @ ac) for k in kin]
+        select = np.zeros((len(free), n))
+        select[np.arange(len(free)), free] = 1.0
+        rows.append(select)
+        rhs_v.append(ref.joint_velocities[free])
+        rhs_a.append(ref.joint_accelerations[free])
+        mat = np.vstack(rows)
+        rhs = np.column_stack([np.concatenate(rhs_v), np.concatenate(rhs_a)])
+        if not np.any(rhs) and not np.any(vc) and not np.any(ac):
+            return np.zeros(self.robot.nv), np.zeros(self.robot.nv)
+        qdots = np.linalg.lstsq(mat, rhs, rcond=None)[0]
+        nu = terms.from_centroidal @ np.concatenate([vc, qdots[:, 0]])
+        nudot = terms.from_centroidal @ np.concatenate([ac, qdots[:, 1]])
+        return nu, nudot

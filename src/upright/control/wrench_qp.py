@@ -1,0 +1,206 @@
+"""Contact-wrench distribution (eq. 6) with torque limits (eq. 22), solved by DAQP.
+
+Variable: the stacked wrenches ``w`` of the active contacts, one named block per contact (`WrenchBlocks`).
+
+    minimize    || Ad^T w - w_d ||_W^2 + eps ||w||^2
+    subject to  A_i w_i <= b_i                         each contact's rows (contacts.py)
+                tau_lo <= tau_0 - J'^T w <= tau_hi     (22), tau_0 = tau_ff - S_f^T tau_f^imp
+
+``Ad^T w = sum_i Ad_i^T w_i`` is the resulting CoM wrench (force, moment about the CoM) and ``W`` a diagonal
+per-axis weight. DAQP's workspace is set up once per contact set and updated in place every tick; the
+previous solution seeds the next (warm start).
+
+When DAQP reports no optimal solution (infeasible limits, iteration limit), the declared fallback is, in order:
+the last optimal solution of the same contact set, clipped into the current normal-force bounds by scaling;
+else zero wrenches. The status says which, and the WBC clips torques to the limits in any case.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import StrEnum
+
+import daqp
+import numpy as np
+
+from upright.control.contacts import Contact
+
+
+class QpStatus(StrEnum):
+    OPTIMAL = "optimal"
+    FALLBACK_LAST = "fallback_last"
+    FALLBACK_ZERO = "fallback_zero"
+
+
+@dataclass(frozen=True)
+class WrenchQpConfig:
+    """Weights of the wrench QP.
+
+    Attributes:
+        force_weight: weight of the CoM force error per axis (1/N^2).
+        moment_weight: weight of the CoM moment error per axis (1/(N m)^2); the paper weights the angular part
+            higher than the force part.
+        regularization: eps, weight of ||w||^2, which spreads the load between the contacts.
+        iteration_limit: DAQP's iteration limit.
+    """
+
+    force_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    moment_weight: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    regularization: float = 1e-4
+    iteration_limit: int = 500
+
+
+@dataclass(frozen=True)
+class WrenchBlocks:
+    """Where each contact's wrench lies in the QP variable."""
+
+    slices: dict[str, slice]
+    size: int
+
+    @staticmethod
+    def of(contacts: list[Contact]) -> WrenchBlocks:
+        slices, start = {}, 0
+        for c in contacts:
+            slices[c.name] = slice(start, start + c.size)
+            start += c.size
+        return WrenchBlocks(slices, start)
+
+
+@dataclass(frozen=True)
+class WrenchSolution:
+    """Result of one wrench-QP solve.
+
+    Attributes:
+        status: optimal, or which fallback was used.
+        wrenches: contact name -> wrench on the robot (world-aligned at the contact point).
+        com_wrench: realized CoM wrench Ad^T w (N, N m about the CoM).
+        desired: desired CoM wrench w_d.
+        solve_time: DAQP solve time (s).
+        iterations: DAQP iterations.
+        active_constraints: number of rows at their bound.
+        max_violation: largest ``A w - b`` over all rows (<= 0 when every row holds).
+    """
+
+    status: QpStatus
+    wrenches: dict[str, np.ndarray]
+    com_wrench: np.ndarray
+    desired: np.ndarray
+    solve_time: float
+    iterations: int
+    active_constraints: int
+    max_violation: float
+    vector: np.ndarray
+
+
+class WrenchDistribution:
+    """Builds and solves the wrench QP; keeps one DAQP workspace per contact set."""
+
+    def __init__(self, config: WrenchQpConfig | None = None) -> None:
+        self.config = config or WrenchQpConfig()
+        self._weights = np.concatenate([self.config.force_weight, self.config.moment_weight])
+        self._models: dict[tuple[str, ...], daqp.Model] = {}
+        self._last: dict[tuple[str, ...], np.ndarray] = {}
+        self.fallbacks = 0
+
+    def solve(
+        self,
+        contacts: list[Contact],
+        adjoints: list[np.ndarray],
+        rotations: list[np.ndarray],
+        joint_jacobian: np.ndarray,
+        desired: np.ndarray,
+        tau0: np.ndarray,
+        tau_limit: np.ndarray,
+        t: float,
+    ) -> WrenchSolution:
+        """Distribute ``desired`` over ``contacts``.
+
+        Args:
+            contacts: active contacts, in the order of the variable blocks.
+            adjoints: per contact, ``Ad_i`` (rows x 6).
+            rotations: per contact, its frame orientation in the world.
+            joint_jacobian: stacked ``J'`` (sum of rows x n) in the same order.
+            desired: w_d (6).
+            tau0: tau_ff - S_f^T tau_f^imp (n): the torques before the contact term.
+            tau_limit: tau_bar (n), symmetric torque bound.
+            t: time (s), for release ramps.
+        """
+        blocks = WrenchBlocks.of(contacts)
+        key = tuple(c.name for c in contacts)
+        n = blocks.size
+        g = np.hstack([ad.T for ad in adjoints]) if contacts else np.zeros((6, 0))
+        hess = 2.0 * (g.T @ (self._weights[:, None] * g) + self.config.regularization * np.eye(n))
+        grad = -2.0 * g.T @ (self._weights * desired)
+        rows, upper = [], []
+        for c, rot in zip(contacts, rotations, strict=True):
+            a_c, b_c = c.rows(rot, t)
+            block = np.zeros((a_c.shape[0], n))
+            block[:, blocks.slices[c.name]] = a_c
+            rows.append(block)
+            upper.append(b_c)
+        contact_rows = np.vstack(rows)
+        contact_upper = np.concatenate(upper)
+        # (22): tau_lo - tau0 <= -J'^T w <= tau_hi - tau0
+        a = np.vstack([contact_rows, -joint_jacobian.T])
+        bu = np.concatenate([contact_upper, tau_limit - tau0])
+        bl = np.concatenate([np.full(contact_upper.shape, -1e30), -tau_limit - tau0])
+        start = time.perf_counter()
+        x, exitflag, iterations, lam = self._daqp(key, hess, grad, a, bu, bl)
+        elapsed = time.perf_counter() - start
+        if exitflag == 1 and x is not None and np.all(np.isfinite(x)):
+            status = QpStatus.OPTIMAL
+            self._last[key] = x.copy()
+        else:
+            self.fallbacks += 1
+            x = self._fallback(key, contacts, rotations, blocks, t)
+            status = QpStatus.FALLBACK_LAST if key in self._last else QpStatus.FALLBACK_ZERO
+            iterations, lam = 0, np.zeros(len(bu))
+        ax = a @ x
+        violation = float(max(np.max(ax - bu), np.max(bl - ax))) if len(bu) else 0.0
+        return WrenchSolution(
+            status=status,
+            wrenches={name: x[s].copy() for name, s in blocks.slices.items()},
+            com_wrench=g @ x,
+            desired=desired.copy(),
+            solve_time=elapsed,
+            iterations=int(iterations),
+            active_constraints=int(np.count_nonzero(np.abs(lam) > 1e-12)),
+            max_violation=violation,
+            vector=x,
+        )
+
+    def _daqp(
+        self, key: tuple[str, ...], hess: np.ndarray, grad: np.ndarray, a: np.ndarray, bu: np.ndarray, bl: np.ndarray
+    ) -> tuple[np.ndarray | None, int, int, np.ndarray]:
+        model = self._models.get(key)
+        sense = np.zeros(len(bu), dtype=np.int32)
+        if model is None:
+            model = daqp.Model()
+            model.setup(hess, grad, a, bu, bl, sense)
+            model.settings = {"iter_limit": self.config.iteration_limit}
+            self._models[key] = model
+        else:
+            model.update(H=hess, f=grad, A=a, bupper=bu, blower=bl)
+        x, _, exitflag, info = model.solve()
+        return (
+            (None if x is None else np.asarray(x, dtype=float)),
+            int(exitflag),
+            int(info["iterations"]),
+            np.asarray(info["lam"], dtype=float),
+        )
+
+    def _fallback(
+        self, key: tuple[str, ...], contacts: list[Contact], rotations: list[np.ndarray], blocks: WrenchBlocks, t: float
+    ) -> np.ndarray:
+        last = self._last.get(key)
+        if last is None:
+            return np.zeros(blocks.size)
+        x = last.copy()
+        for c, rot in zip(contacts, rotations, strict=True):
+            _, hi = c.normal_force_bounds(t)
+            s = blocks.slices[c.name]
+            normal = c.normal_force(x[s], rot)
+            if normal > hi:
+                x[s] *= hi / normal
+        return x

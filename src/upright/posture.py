@@ -1,0 +1,171 @@
+"""Initial postures by inverse kinematics: feet flat where they stand, hands on a surface, the CoM where asked.
+
+Each iteration solves, with DAQP, the step
+
+    minimize    w_p || dq_joints - (q_ref - q)_joints ||^2 + lambda ||dq||^2
+    subject to  J_k dq = e_k                                 for every hard task k
+                q_min + margin <= q_joints + dq_joints <= q_max - margin
+
+and, when joint limits make those equalities infeasible, the weighted least-squares step
+``sum_k || J_k dq - e_k ||^2 + w_p || ... ||^2`` under the same bounds. The tasks are: each foot's sole frame
+at its target placement (6D, error ``log6``), each hand's contact point at its target position (3D), the CoM
+at its target (the axes asked for), and the joints near a reference posture (small weight, it settles the
+redundancy). The step is applied with ``pin.integrate`` and the loop stops when
+every hard task (feet, hands, CoM) is met to ``tolerance``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import daqp
+import numpy as np
+import pinocchio as pin
+
+from upright.errors import UprightError
+from upright.model import RobotModel
+
+
+class PostureError(UprightError):
+    """The inverse kinematics did not reach its targets."""
+
+
+@dataclass(frozen=True)
+class PostureTargets:
+    """What the posture must satisfy (world frame, m).
+
+    Attributes:
+        soles: sole name -> placement of its sole frame.
+        hands: hand name -> position of its contact point (the sphere centre).
+        com: CoM target; ``com_axes`` says which of its components are imposed.
+        com_axes: indices of the imposed CoM axes, e.g. (0, 1) for the horizontal position only.
+        posture: reference configuration for the joints (nq); the regularization pulls toward it.
+        posture_weight: weight of the posture task relative to the hard tasks (1).
+    """
+
+    soles: dict[str, pin.SE3]
+    hands: dict[str, np.ndarray] = field(default_factory=dict)
+    com: np.ndarray | None = None
+    com_axes: tuple[int, ...] = (0, 1)
+    posture: np.ndarray | None = None
+    posture_weight: float = 1e-3
+
+
+@dataclass(frozen=True)
+class PostureSolution:
+    """Result of `solve_posture`: the configuration, the residual of each hard task (m or rad), convergence."""
+
+    q: np.ndarray
+    residuals: dict[str, float]
+    converged: bool
+    iterations: int
+
+    @property
+    def max_residual(self) -> float:
+        return max(self.residuals.values()) if self.residuals else 0.0
+
+
+def solve_posture(
+    robot: RobotModel,
+    targets: PostureTargets,
+    q_init: np.ndarray,
+    *,
+    iterations: int = 300,
+    tolerance: float = 1e-6,
+    damping: float = 1e-6,
+    limit_margin: float = 0.02,
+) -> PostureSolution:
+    """Solve the posture of the module docstring from ``q_init``."""
+    model, data = robot.model, robot.model.createData()
+    q = np.array(q_init, dtype=float)
+    posture = targets.posture if targets.posture is not None else q_init
+    lower = robot.position_lower + limit_margin
+    upper = robot.position_upper - limit_margin
+    q[7:] = np.clip(q[7:], lower, upper)
+    frame_ids = {name: model.getFrameId(name) for name in (*targets.soles, *targets.hands)}
+    residuals: dict[str, float] = {}
+    for it in range(1, iterations + 1):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        jacs, errs, weights = [], [], []
+        residuals = {}
+        for name, target in targets.soles.items():
+            fid = frame_ids[name]
+            err = pin.log6(data.oMf[fid].actInv(target)).vector
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+            jacs.append(jac)
+            errs.append(err)
+            weights.append(np.ones(6))
+            residuals[name] = float(np.linalg.norm(err))
+        for name, target in targets.hands.items():
+            fid = frame_ids[name]
+            err = np.asarray(target) - data.oMf[fid].translation
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            jacs.append(jac)
+            errs.append(err)
+            weights.append(np.ones(3))
+            residuals[name] = float(np.linalg.norm(err))
+        if targets.com is not None:
+            axes = list(targets.com_axes)
+            com = pin.centerOfMass(model, data, q)
+            jcom = pin.jacobianCenterOfMass(model, data, q)
+            err = (np.asarray(targets.com) - com)[axes]
+            jacs.append(jcom[axes])
+            errs.append(err)
+            weights.append(np.ones(len(axes)))
+            residuals["com"] = float(np.linalg.norm(err))
+        if max(residuals.values(), default=0.0) < tolerance:
+            return PostureSolution(q, residuals, True, it - 1)
+        posture_jac = np.zeros((robot.n_joints, robot.nv))
+        posture_jac[:, 6:] = np.eye(robot.n_joints)
+        jacs.append(posture_jac)
+        errs.append(posture[7:] - q[7:])
+        weights.append(np.full(robot.n_joints, targets.posture_weight))
+        hard_jac = np.vstack(jacs[:-1])
+        hard_err = np.concatenate(errs[:-1])
+        wp = targets.posture_weight
+        bu = np.concatenate([np.full(6, 1e30), upper - q[7:], hard_err])
+        bl = np.concatenate([np.full(6, -1e30), lower - q[7:], hard_err])
+        sense = np.concatenate([np.zeros(robot.nv), np.full(len(hard_err), 5)]).astype(np.int32)
+        hess = wp * posture_jac.T @ posture_jac + damping * np.eye(robot.nv)
+        grad = -wp * posture_jac.T @ errs[-1]
+        step, _, exitflag, _ = daqp.solve(hess, grad, hard_jac, bu, bl, sense)
+        if exitflag != 1:  # the hard tasks conflict with the joint limits: trade them off instead
+            jac = np.vstack(jacs)
+            w = np.concatenate(weights)
+            err = np.concatenate(errs)
+            hess = jac.T @ (w[:, None] * jac) + damping * np.eye(robot.nv)
+            step, _, exitflag, _ = daqp.solve(
+                hess, -jac.T @ (w * err), np.zeros((0, robot.nv)), bu[: robot.nv], bl[: robot.nv]
+            )
+            if exitflag != 1:
+                break
+        step = np.asarray(step)
+        norm = np.linalg.norm(step)
+        if norm > 0.2:
+            step *= 0.2 / norm
+        q = pin.integrate(model, q, step)
+        q[7:] = np.clip(q[7:], robot.position_lower, robot.position_upper)
+    return PostureSolution(q, residuals, max(residuals.values(), default=0.0) < tolerance, iterations)
+
+
+def wall_lean_posture(
+    robot: RobotModel, *, wall_distance: float, hand_height: float, hand_spacing: float, com_x: float
+) -> PostureSolution:
+    """Feet where they stand, both hands on a wall whose face is the plane x = ``wall_distance``, CoM at
+    x = ``com_x`` (m, world). The hands are at height ``hand_height``, ``hand_spacing`` apart along y, each
+    sphere touching the wall. Raises `PostureError` when the targets cannot be met."""
+    q0 = robot.standing_configuration()
+    soles = {s.name: robot.frame_placement(q0, s.name) for s in robot.spec.soles}
+    hands = {}
+    for hand, sign in zip(robot.spec.hands, (1.0, -1.0), strict=True):
+        hands[hand.name] = np.array([wall_distance - hand.radius, sign * 0.5 * hand_spacing, hand_height])
+    targets = PostureTargets(soles=soles, hands=hands, com=np.array([com_x, 0.0, 0.0]), posture=q0)
+    solution = solve_posture(robot, targets, q0)
+    if not solution.converged:
+        worst = max(solution.residuals, key=lambda k: solution.residuals[k])
+        raise PostureError(
+            f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM "
+            f"at x = {com_x} m: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm"
+        )
+    return solution

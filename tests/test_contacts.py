@@ -1,0 +1,65 @@
+"""Contact rows against the physical conditions they encode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from upright.control.contacts import ContactConfig, ContactError, PointContact, SurfaceContact
+from upright.robots.spec import SoleSpec
+
+SOLE = SoleSpec("foot", "link", (0.0, 0.0, 0.0), x_range=(-0.1, 0.12), y_range=(-0.06, 0.07))
+CFG = ContactConfig(friction=0.8, min_normal_force=10.0, max_normal_force=2000.0, torsion_coefficient=0.02)
+
+
+def _wrench_of_force(force: np.ndarray, point: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """World-aligned wrench about the sole origin of a force at a point given in the sole frame."""
+    f = rotation @ force
+    return np.concatenate([f, np.cross(rotation @ point, f)])
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_surface_rows_accept_exactly_the_admissible_wrenches(yaw: float) -> None:
+    contact = SurfaceContact("foot", SOLE, CFG)
+    rot = pin.rpy.rpyToMatrix(0.0, 0.0, yaw)
+    a, b = contact.rows(rot, 0.0)
+    mu = 0.8 / np.sqrt(2)
+    inside = _wrench_of_force(np.array([0.5 * mu * 400, -0.3 * mu * 400, 400.0]), np.array([0.11, -0.05, 0]), rot)
+    assert np.all(a @ inside <= b + 1e-9)
+    assert contact.normal_force(inside, rot) == pytest.approx(400.0)
+    cases = {
+        "cop x beyond the toe": _wrench_of_force(np.array([0, 0, 400.0]), np.array([0.13, 0, 0]), rot),
+        "cop y beyond the side": _wrench_of_force(np.array([0, 0, 400.0]), np.array([0, -0.065, 0]), rot),
+        "friction": _wrench_of_force(np.array([1.05 * mu * 400, 0, 400.0]), np.zeros(3), rot),
+        "pulling": _wrench_of_force(np.array([0, 0, 5.0]), np.zeros(3), rot),
+    }
+    for name, wrench in cases.items():
+        assert np.any(a @ wrench > b + 1e-9), name
+    torsion = np.concatenate([rot @ [0, 0, 400.0], rot @ [0, 0, 1.01 * 0.02 * 400]])
+    assert np.any(a @ torsion > b + 1e-9)
+
+
+def test_point_rows_and_release_ramp() -> None:
+    normal = np.array([-1.0, 0.0, 0.0])
+    contact = PointContact("hand", normal, ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=50.0))
+    a, b = contact.rows(np.eye(3), 0.0)
+    mu = 0.6 / np.sqrt(2)
+    assert np.all(a @ np.array([-40.0, 0.9 * mu * 40, -0.9 * mu * 40]) <= b + 1e-9)
+    assert np.any(a @ np.array([-60.0, 0, 0]) > b)  # over the maximum normal force
+    assert np.any(a @ np.array([-40.0, 0, -1.05 * mu * 40]) > b)  # sliding down the wall
+    assert np.any(a @ np.array([1.0, 0, 0]) > b)  # pulling on the wall
+    contact.release(1.0, 0.2, current_normal_force=40.0)
+    assert contact.normal_force_bounds(1.0) == (0.0, 40.0)
+    assert contact.normal_force_bounds(1.1) == pytest.approx((0.0, 20.0))
+    assert not contact.is_released(1.15) and contact.is_released(1.2)
+    assert contact.normal_force_bounds(1.3) == (0.0, 0.0)
+
+
+def test_bad_limits_are_refused() -> None:
+    with pytest.raises(ContactError, match="min"):
+        ContactConfig(friction=0.5, min_normal_force=60.0, max_normal_force=50.0)
+    with pytest.raises(ContactError, match="friction"):
+        ContactConfig(friction=0.0)
+    with pytest.raises(ContactError, match="normal"):
+        PointContact("hand", np.zeros(3), CFG)

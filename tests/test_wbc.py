@@ -1,0 +1,171 @@
+"""The passivity-based WBC holding Talos in MuJoCo, torque control only (closed loop)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from upright.control.balance import BalanceController, foot_contacts, hand_contacts, quintic
+from upright.control.contacts import ContactConfig
+from upright.control.wbc import PassivityWbc, WbcReference
+from upright.model import RobotModel
+from upright.posture import wall_lean_posture
+from upright.run import RunLog, simulate
+from upright.sim.scene import SceneConfig, WallConfig, scene_config
+from upright.sim.simulator import Push, Simulator
+
+pytestmark = pytest.mark.slow
+
+FEET = ContactConfig(friction=0.8, min_normal_force=10.0)
+HANDS = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
+WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
+
+
+def _tilt_deg(q: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(pin.Quaternion(q[3:7]).matrix()[2, 2], -1.0, 1.0))))
+
+
+def _check_every_tick(controller: BalanceController, robot: RobotModel, log: RunLog) -> None:
+    """On every optimal tick every QP row holds to 1e-6, and |tau| <= 75 % of its limit on every tick."""
+    statuses = [h.status for h in controller.history]
+    assert statuses.count("optimal") == len(statuses)
+    assert max(h.max_violation for h in controller.history) <= 1e-6
+    assert np.all(np.abs(log.tau) <= 0.75 * robot.effort_limit + 1e-9)
+
+
+def _standing(talos: RobotModel, reference, pushes=()):
+    sim = Simulator(talos, scene_config("floor"), pushes=pushes)
+    q0 = talos.standing_configuration()
+    sim.reset(q0)
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, FEET):
+        wbc.add_contact(c)
+    return sim, BalanceController(wbc, reference(talos.com(q0), q0))
+
+
+def test_double_support_for_10_s(talos: RobotModel) -> None:
+    sim, controller = _standing(talos, lambda com, q0: lambda t: WbcReference.hold(com, np.eye(3), q0[7:]))
+    log = simulate(sim, talos, controller, 10.0)
+    com_ref = controller.reference(0.0).com
+    assert np.max(np.linalg.norm(log.com - com_ref, axis=1)) < 0.01
+    assert max(_tilt_deg(q) for q in log.q) < 2.0
+    _check_every_tick(controller, talos, log)
+
+
+def test_tracks_a_lateral_sinusoid(talos: RobotModel) -> None:
+    amplitude, omega = 0.03, 2 * np.pi * 0.5
+
+    def reference(com0, q0):
+        def at(t: float) -> WbcReference:
+            r = WbcReference.hold(com0, np.eye(3), q0[7:])
+            s, c = np.sin(omega * t), np.cos(omega * t)
+            return WbcReference(
+                com0 + [0, amplitude * s, 0],
+                np.array([0, amplitude * omega * c, 0]),
+                np.array([0, -amplitude * omega**2 * s, 0]),
+                r.base_rotation,
+                r.base_angular_velocity,
+                r.base_angular_acceleration,
+                r.joint_positions,
+                r.joint_velocities,
+                r.joint_accelerations,
+            )
+
+        return at
+
+    sim, controller = _standing(talos, reference)
+    log = simulate(sim, talos, controller, 4.0)
+    refs = np.array([controller.reference(t).com for t in log.t])
+    after = log.t >= 1.0
+    error = np.linalg.norm(log.com[after] - refs[after], axis=1)
+    assert error.max() < 0.01
+    assert np.ptp(log.com[after, 1]) > 1.8 * amplitude  # it really moves
+    _check_every_tick(controller, talos, log)
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
+def test_recovers_from_a_20_Ns_push(talos: RobotModel, direction: tuple[float, float, float]) -> None:
+    push = Push(force=tuple(100.0 * np.array(direction)), start=0.5, duration=0.2, body="torso_2_link")
+    sim, controller = _standing(
+        talos, lambda com, q0: lambda t: WbcReference.hold(com, np.eye(3), q0[7:]), pushes=(push,)
+    )
+    log = simulate(sim, talos, controller, 2.8)
+    com_ref = controller.reference(0.0).com
+    deviation = np.linalg.norm(log.com - com_ref, axis=1)
+    assert deviation[(log.t > 0.5) & (log.t < 0.9)].max() > 0.003  # the push did move it
+    assert deviation[log.t >= 2.7].max() < 0.02
+    feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
+    assert {b for row in log.contact_bodies for b in row.split(",") if b} == feet  # no fall, no stumble
+
+
+def _lean(talos: RobotModel, com_x: float, wall: float = 0.7, height: float = 1.1):
+    posture = wall_lean_posture(talos, wall_distance=wall, hand_height=height, hand_spacing=0.6, com_x=com_x)
+    q0 = posture.q
+    sim = Simulator(talos, SceneConfig(kind="wall", wall=WallConfig(distance=wall)))
+    sim.reset(q0)
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, FEET) + hand_contacts(talos, WALL_NORMAL, HANDS):
+        wbc.add_contact(c)
+    reference = WbcReference.hold(talos.com(q0), pin.Quaternion(q0[3:7]).matrix(), q0[7:])
+    return sim, wbc, reference, q0
+
+
+def test_holds_a_wall_lean_with_the_com_ahead_of_the_feet(talos: RobotModel) -> None:
+    sim, wbc, reference, q0 = _lean(talos, com_x=0.18)
+    assert talos.com(q0)[0] >= 0.15 > talos.spec.soles[0].x_range[1]  # outside the support polygon
+    controller = BalanceController(wbc, lambda t: reference)
+    log = simulate(sim, talos, controller, 5.0)
+    for name in talos.contact_specs:
+        start = talos.frame_placement(q0, name).translation
+        end = talos.frame_placement(log.q[-1], name).translation
+        assert np.linalg.norm(end - start) < 0.01, name
+    allowed = {sim.body_of_contact(n) for n in talos.contact_specs}
+    assert {b for row in log.contact_bodies for b in row.split(",") if b} <= allowed
+    hands_load = [np.linalg.norm(h.com_wrench[:3]) for h in controller.history]
+    assert min(hands_load) > 0.9 * talos.mass * 9.81  # the contacts carry the robot throughout
+    assert np.max(np.abs(log.com[-1] - log.com[0])) < 0.01
+    _check_every_tick(controller, talos, log)
+
+
+def test_releases_one_hand_then_the_other(talos: RobotModel) -> None:
+    """A lean the feet can carry (CoM 3 cm ahead, over the soles); after each release the arm's joint reference
+    moves to the standing pose in 1 s (held forward, Talos' arms would need more than 75 % of the shoulder's
+    torque, see shared/notes/talos-static-feasibility.md)."""
+    sim, wbc, hold, q0 = _lean(talos, com_x=0.03, wall=0.5, height=1.1)
+    standing = talos.standing_configuration()[7:]
+    releases = {"left_hand": 0.5, "right_hand": 1.5}
+    arms = {"left_hand": [], "right_hand": []}
+    for name in talos.spec.joint_groups["arms"]:
+        arms["left_hand" if "left" in name else "right_hand"].append(talos.joint_index(name))
+
+    def reference(t: float) -> WbcReference:
+        pos, vel, acc = hold.joint_positions.copy(), np.zeros(talos.n_joints), np.zeros(talos.n_joints)
+        for hand, when in releases.items():
+            s, ds, dds = quintic(t, when, 1.0)
+            idx = arms[hand]
+            delta = standing[idx] - q0[7:][idx]
+            pos[idx] += s * delta
+            vel[idx], acc[idx] = ds * delta, dds * delta
+        return WbcReference(
+            hold.com,
+            hold.com_velocity,
+            hold.com_acceleration,
+            hold.base_rotation,
+            hold.base_angular_velocity,
+            hold.base_angular_acceleration,
+            pos,
+            vel,
+            acc,
+        )
+
+    controller = BalanceController(wbc, reference, releases=releases)
+    log = simulate(sim, talos, controller, 3.5)
+    by_time = {round(h.t, 3): h.active_contacts for h in controller.history}
+    assert set(by_time[0.4]) == set(talos.contact_specs)
+    assert "left_hand" not in by_time[1.0] and "right_hand" in by_time[1.0]
+    assert set(by_time[3.4]) == {"left_foot", "right_foot"}
+    feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
+    assert set(log.contact_bodies[-1].split(",")) == feet  # the hands are off the wall
+    assert _tilt_deg(log.q[-1]) < 10.0 and talos.com(log.q[-1])[2] > 0.8
+    _check_every_tick(controller, talos, log)

@@ -1,0 +1,147 @@
+"""The wrench QP: solutions satisfy every row, feasible wrenches are reproduced, failures fall back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from upright.control.balance import foot_contacts, hand_contacts
+from upright.control.contacts import ContactConfig
+from upright.control.wbc import PassivityWbc, WbcReference, rotational_spring
+from upright.control.wrench_qp import QpStatus, WrenchDistribution
+from upright.model import RobotModel
+from upright.posture import wall_lean_posture
+
+FEET = ContactConfig(friction=0.8)
+HANDS = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
+
+
+def _problem(robot: RobotModel, contacts, q: np.ndarray):
+    terms = robot.update(q, np.zeros(robot.nv))
+    kin = [terms.contacts[c.name] for c in contacts]
+    jprime = np.vstack([k.joint_jacobian for k in kin])
+    return terms, kin, jprime
+
+
+def _all_rows(contacts, kin, jprime, sol, tau0, tau_limit):
+    rows = []
+    for c, k in zip(contacts, kin, strict=True):
+        a, b = c.rows(k.rotation, 0.0)
+        rows.append(a @ sol.wrenches[c.name] - b)
+    tau = tau0 - jprime.T @ sol.vector
+    rows.append(np.abs(tau) - tau_limit)
+    return np.concatenate(rows)
+
+
+def test_feasible_wrench_is_reproduced_and_every_row_holds(talos: RobotModel) -> None:
+    q = wall_lean_posture(talos, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
+    contacts = foot_contacts(talos, FEET) + hand_contacts(talos, np.array([-1.0, 0, 0]), HANDS)
+    terms, kin, jprime = _problem(talos, contacts, q)
+    qp = WrenchDistribution()
+    rng = np.random.default_rng(11)
+    limit = talos.effort_limit  # generous torque bounds: the contact rows decide
+    for _ in range(20):
+        desired = np.array([0, 0, talos.mass * 9.81, 0, 0, 0]) + rng.normal(0, [20, 20, 40, 5, 5, 2])
+        sol = qp.solve(
+            contacts,
+            [k.adjoint for k in kin],
+            [k.rotation for k in kin],
+            jprime,
+            desired,
+            np.zeros(talos.n_joints),
+            10 * limit,
+            0.0,
+        )
+        assert sol.status is QpStatus.OPTIMAL
+        assert np.max(_all_rows(contacts, kin, jprime, sol, np.zeros(talos.n_joints), 10 * limit)) <= 1e-6
+        assert sol.max_violation <= 1e-6
+        np.testing.assert_allclose(sol.com_wrench, desired, atol=0.05)
+
+
+def test_torque_rows_bind_at_75_percent(talos: RobotModel) -> None:
+    q = wall_lean_posture(talos, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
+    contacts = foot_contacts(talos, FEET) + hand_contacts(talos, np.array([-1.0, 0, 0]), HANDS)
+    terms, kin, jprime = _problem(talos, contacts, q)
+    limit = 0.75 * talos.effort_limit
+    desired = np.array([-300.0, 0, talos.mass * 9.81, 0, 0, 0])  # a hard push off the wall
+    sol = WrenchDistribution().solve(
+        contacts,
+        [k.adjoint for k in kin],
+        [k.rotation for k in kin],
+        jprime,
+        desired,
+        np.zeros(talos.n_joints),
+        limit,
+        0.0,
+    )
+    assert sol.status is QpStatus.OPTIMAL
+    tau = -jprime.T @ sol.vector
+    assert np.max(np.abs(tau) / limit) == pytest.approx(1.0, abs=1e-6)  # some joint is at its bound
+    assert np.max(_all_rows(contacts, kin, jprime, sol, np.zeros(talos.n_joints), limit)) <= 1e-6
+    assert abs(sol.com_wrench[0]) < 300.0  # and so the push is less than asked
+
+
+def test_infeasible_limits_fall_back_without_nan(talos: RobotModel) -> None:
+    q = talos.standing_configuration()
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, FEET):
+        wbc.add_contact(c)
+    terms = talos.update(q, np.zeros(talos.nv))
+    reference = WbcReference.hold(terms.com, np.eye(3), q[7:])
+    first = wbc.command(terms, reference, 0.0)
+    assert first.qp.status is QpStatus.OPTIMAL
+    # Torque bounds of 1 mN m cannot carry 90 kg: no distribution satisfies (22).
+    wbc.tau_limit = np.full(talos.n_joints, 1e-3)
+    v = np.zeros(talos.nv)
+    v[6:] = 0.1
+    second = wbc.command(talos.update(q, v), reference, 0.001)
+    assert second.qp.status is QpStatus.FALLBACK_LAST
+    assert np.all(np.isfinite(second.tau)) and np.all(np.abs(second.tau) <= 1e-3 + 1e-12)
+    assert wbc.qp.fallbacks == 1
+    fresh = PassivityWbc(talos)
+    for c in foot_contacts(talos, FEET):
+        fresh.add_contact(c)
+    fresh.tau_limit = np.full(talos.n_joints, 1e-3)
+    third = fresh.command(talos.update(q, v), reference, 0.0)
+    assert third.qp.status is QpStatus.FALLBACK_ZERO
+    np.testing.assert_allclose(third.tau, np.clip(-fresh.df * v[6:], -1e-3, 1e-3))
+
+
+def test_rotational_spring_is_zero_at_the_reference_and_restores() -> None:
+    stiffness = np.array([300.0, 200.0, 100.0])
+    ref = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)
+    np.testing.assert_allclose(rotational_spring(ref, ref, stiffness), 0.0, atol=1e-12)
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        small = ref @ pin.exp3(1e-4 * axis)
+        tau = rotational_spring(small, ref, stiffness)
+        expected = ref @ (stiffness * 1e-4 * axis)  # R Sigma theta a, up to O(theta^2)
+        assert np.linalg.norm(tau - expected) <= 1e-3 * np.linalg.norm(expected)
+        large = ref @ pin.exp3(1.2 * axis)
+        # The spring wrench w_imp points along the error, so -w_imp turns the base back: power < 0.
+        error_rate = ref @ axis
+        assert -rotational_spring(large, ref, stiffness) @ error_rate < 0.0
+
+
+def test_feedforward_rows_in_com_coordinates(talos: RobotModel) -> None:
+    """T_c^{-T} RNEA(q, nu, nudot): its angular rows are the rate of change of the centroidal angular momentum,
+    and gravity has no component on the joint rows (the two facts the WBC's feedforward relies on)."""
+    rng = np.random.default_rng(13)
+    model = talos.model
+    for _ in range(5):
+        q = pin.randomConfiguration(
+            model, np.r_[-np.ones(7), talos.position_lower], np.r_[np.ones(7), talos.position_upper]
+        )
+        q[3:7] /= np.linalg.norm(q[3:7])
+        nu, nudot = rng.normal(size=talos.nv), rng.normal(size=talos.nv)
+        terms = talos.update(q, nu)
+        mapped = terms.from_centroidal.T @ pin.rnea(model, model.createData(), q, nu, nudot)
+        data = model.createData()
+        dh = pin.computeCentroidalMomentumTimeVariation(model, data, q, nu, nudot)
+        np.testing.assert_allclose(mapped[3:6], dh.angular, rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(mapped[:3], dh.linear + talos.mass * np.array([0, 0, 9.81]), atol=1e-8)
+        gravity = pin.computeGeneralizedGravity(model, model.createData(), q)
+        np.testing.assert_allclose((terms.from_centroidal.T @ gravity)[6:], 0.0, atol=1e-9)
