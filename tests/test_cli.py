@@ -78,3 +78,15 @@ def test_hold_renders_a_video_and_a_frame(tmp_path: Path) -> None:
     assert frame.shape == (540, 960, 3)
     assert frame.std() > 10.0  # a picture, not a blank image
     assert str(tmp_path / "video.mp4") in result.stdout
+
+
+def test_bench_prints_its_figures_as_json() -> None:
+    result = _upright("bench", "--ticks", "200", "--json")
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    assert set(figures["stages"]) == {"model_update", "reference_and_feedforward", "qp_build", "qp_solve", "torques"}
+    stage_sum = sum(s["median_us"] for s in figures["stages"].values())
+    assert 0 < figures["tick_median_us"] <= figures["tick_p99_us"]
+    assert 0.5 * stage_sum < figures["tick_median_us"] < 2.0 * stage_sum  # the stages account for the tick
+    assert figures["realtime_factor"] > 0
+    _one_line_error(_upright("bench", "--ticks", "5"), "--ticks")

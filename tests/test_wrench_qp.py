@@ -8,7 +8,7 @@ import pytest
 
 from upright.control.balance import foot_contacts, hand_contacts
 from upright.control.contacts import ContactConfig
-from upright.control.wbc import PassivityWbc, WbcReference, rotational_spring
+from upright.control.wbc import PassivityWbc, WbcReference, _solve_sym3, rotational_spring
 from upright.control.wrench_qp import QpStatus, WrenchDistribution
 from upright.model import RobotModel
 from upright.posture import wall_lean_posture
@@ -17,11 +17,27 @@ FEET = ContactConfig(friction=0.8)
 HANDS = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
 
 
-def _problem(robot: RobotModel, contacts, q: np.ndarray):
+def _lean_problem(robot: RobotModel):
+    """The two-hand wall lean (CoM 0.18 m ahead): its contacts, their kinematics and the stacked J'."""
+    q = wall_lean_posture(robot, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
+    contacts = foot_contacts(robot, FEET) + hand_contacts(robot, np.array([-1.0, 0, 0]), HANDS)
     terms = robot.update(q, np.zeros(robot.nv))
     kin = [terms.contacts[c.name] for c in contacts]
-    jprime = np.vstack([k.joint_jacobian for k in kin])
-    return terms, kin, jprime
+    return contacts, kin, np.vstack([k.joint_jacobian for k in kin])
+
+
+def _solve(robot: RobotModel, qp: WrenchDistribution, problem, desired: np.ndarray, limit: np.ndarray):
+    contacts, kin, jprime = problem
+    return qp.solve(
+        contacts,
+        [k.adjoint for k in kin],
+        [k.rotation for k in kin],
+        jprime,
+        desired,
+        np.zeros(robot.n_joints),
+        limit,
+        0.0,
+    )
 
 
 def _all_rows(contacts, kin, jprime, sol, tau0, tau_limit):
@@ -35,24 +51,14 @@ def _all_rows(contacts, kin, jprime, sol, tau0, tau_limit):
 
 
 def test_feasible_wrench_is_reproduced_and_every_row_holds(talos: RobotModel) -> None:
-    q = wall_lean_posture(talos, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
-    contacts = foot_contacts(talos, FEET) + hand_contacts(talos, np.array([-1.0, 0, 0]), HANDS)
-    terms, kin, jprime = _problem(talos, contacts, q)
+    problem = _lean_problem(talos)
+    contacts, kin, jprime = problem
     qp = WrenchDistribution()
     rng = np.random.default_rng(11)
     limit = talos.effort_limit  # generous torque bounds: the contact rows decide
     for _ in range(20):
         desired = np.array([0, 0, talos.mass * 9.81, 0, 0, 0]) + rng.normal(0, [20, 20, 40, 5, 5, 2])
-        sol = qp.solve(
-            contacts,
-            [k.adjoint for k in kin],
-            [k.rotation for k in kin],
-            jprime,
-            desired,
-            np.zeros(talos.n_joints),
-            10 * limit,
-            0.0,
-        )
+        sol = _solve(talos, qp, problem, desired, 10 * limit)
         assert sol.status is QpStatus.OPTIMAL
         assert np.max(_all_rows(contacts, kin, jprime, sol, np.zeros(talos.n_joints), 10 * limit)) <= 1e-6
         assert sol.max_violation <= 1e-6
@@ -60,21 +66,11 @@ def test_feasible_wrench_is_reproduced_and_every_row_holds(talos: RobotModel) ->
 
 
 def test_torque_rows_bind_at_75_percent(talos: RobotModel) -> None:
-    q = wall_lean_posture(talos, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
-    contacts = foot_contacts(talos, FEET) + hand_contacts(talos, np.array([-1.0, 0, 0]), HANDS)
-    terms, kin, jprime = _problem(talos, contacts, q)
+    problem = _lean_problem(talos)
+    contacts, kin, jprime = problem
     limit = 0.75 * talos.effort_limit
     desired = np.array([-300.0, 0, talos.mass * 9.81, 0, 0, 0])  # a hard push off the wall
-    sol = WrenchDistribution().solve(
-        contacts,
-        [k.adjoint for k in kin],
-        [k.rotation for k in kin],
-        jprime,
-        desired,
-        np.zeros(talos.n_joints),
-        limit,
-        0.0,
-    )
+    sol = _solve(talos, WrenchDistribution(), problem, desired, limit)
     assert sol.status is QpStatus.OPTIMAL
     tau = -jprime.T @ sol.vector
     assert np.max(np.abs(tau) / limit) == pytest.approx(1.0, abs=1e-6)  # some joint is at its bound
@@ -145,3 +141,11 @@ def test_feedforward_rows_in_com_coordinates(talos: RobotModel) -> None:
         np.testing.assert_allclose(mapped[:3], dh.linear + talos.mass * np.array([0, 0, 9.81]), atol=1e-8)
         gravity = pin.computeGeneralizedGravity(model, model.createData(), q)
         np.testing.assert_allclose((terms.from_centroidal.T @ gravity)[6:], 0.0, atol=1e-9)
+
+
+def test_closed_form_3x3_solve_matches_numpy() -> None:
+    rng = np.random.default_rng(14)
+    for _ in range(50):
+        jac = rng.normal(size=(3, 7))
+        a, b = jac @ jac.T, rng.normal(size=3)
+        np.testing.assert_allclose(_solve_sym3(a, b, 1e-8), np.linalg.solve(a + 1e-8 * np.eye(3), b), rtol=1e-9)

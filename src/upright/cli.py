@@ -3,6 +3,7 @@
     upright robots                               list the robots
     upright export-mjcf SCENE -o FILE            write the simulated robot + scene as MJCF
     upright hold SCENE [--out DIR] [--no-video]  hold the standing pose with gravity compensation + joint PD
+    upright bench [--ticks N] [--json]           time the controller tick on the two-hand wall lean
 
 A user mistake prints one line ``upright: error: ...`` and exits with status 2; no traceback.
 """
@@ -39,7 +40,20 @@ def _parser() -> argparse.ArgumentParser:
     hold.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default: 5)")
     hold.add_argument("--out", type=Path, default=None, help="output folder (default: runs/hold-SCENE)")
     hold.add_argument("--no-video", action="store_true", help="do not render the video")
+    bench = sub.add_parser("bench", help="time each stage of the controller tick (two-hand wall lean)")
+    bench.add_argument("--ticks", type=int, default=5000, help="control ticks to time (default: 5000)")
+    bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     return parser
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from upright.bench import format_bench, run_bench
+
+    if args.ticks < 100:
+        raise UprightError(f"--ticks must be at least 100, got {args.ticks}")
+    result = run_bench(args.ticks)
+    print(json.dumps(result.as_json(), indent=2) if args.json else format_bench(result))
+    return 0
 
 
 def _cmd_robots() -> int:
@@ -144,6 +158,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_export(args)
         if args.command == "hold":
             return _cmd_hold(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
     except UprightError as exc:
         print(f"upright: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

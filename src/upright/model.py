@@ -21,6 +21,7 @@ All arrays are in SI units; Jacobians are world-aligned (Pinocchio's LOCAL_WORLD
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -159,6 +160,9 @@ class RobotModel:
         self.position_upper = np.array(model.upperPositionLimit[7:], dtype=float)
         self.velocity_limit = np.array(model.velocityLimit[6:], dtype=float)
         self._frame_ids = {name: model.getFrameId(name) for name in self.contact_specs}
+        self._contact_rows = {n: 6 if isinstance(c, SoleSpec) else 3 for n, c in self.contact_specs.items()}
+        self._eye6 = np.eye(6)
+        self._eye_nv = np.eye(model.nv)
 
     # -- indices -----------------------------------------------------------------------------------------
     def joint_index(self, name: str) -> int:
@@ -224,7 +228,7 @@ class RobotModel:
         v = np.asarray(v, dtype=float)
         if q.shape != (self.nq,) or v.shape != (self.nv,):
             raise SimulationError(f"state sizes {q.shape}, {v.shape}; expected ({self.nq},), ({self.nv},)")
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if not math.isfinite(float(q @ q + v @ v)):  # one reduction catches any NaN or Inf
             raise SimulationError("state has NaN or Inf")
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)  # M, h, joint Jacobians, CoM, J_com, A_g
@@ -235,23 +239,23 @@ class RobotModel:
         to_c, from_c = self._centroidal_transforms(rot, com_jac)
         ag = data.Ag.copy()
         contacts = {}
-        for name, spec in self.contact_specs.items():
+        base_to_joints = from_c[:6, 6:]
+        for name, rows in self._contact_rows.items():
             fid = self._frame_ids[name]
-            jac6 = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            pos = data.oMf[fid].translation.copy()
-            ad = np.eye(6)
-            ad[:3, 3:] = -skew(pos - com)
-            rows = 6 if isinstance(spec, SoleSpec) else 3
-            jac = jac6[:rows].copy()
-            jac_c = jac @ from_c
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:rows]
+            placement = data.oMf[fid]
+            pos = placement.translation.copy()
+            ad = self._eye6[:rows].copy()
+            rx, ry, rz = pos - com
+            ad[0, 4], ad[0, 5], ad[1, 3], ad[1, 5], ad[2, 3], ad[2, 4] = rz, -ry, -rz, rx, ry, -rx  # -[r]x
             contacts[name] = ContactKinematics(
                 name=name,
                 kind="surface" if rows == 6 else "point",
                 position=pos,
-                rotation=data.oMf[fid].rotation.copy(),
+                rotation=placement.rotation.copy(),
                 jacobian=jac,
-                adjoint=ad[:rows],
-                joint_jacobian=jac_c[:, 6:],
+                adjoint=ad,
+                joint_jacobian=jac[:, 6:] + jac[:, :6] @ base_to_joints,  # J from_c, joint columns
             )
         return ModelTerms(
             q=q.copy(),
@@ -272,13 +276,12 @@ class RobotModel:
 
     def _centroidal_transforms(self, rot: FloatArray, com_jac: FloatArray) -> tuple[FloatArray, FloatArray]:
         """T_c and its closed-form inverse (see the module docstring)."""
-        nv = self.nv
-        to_c = np.eye(nv)
+        to_c = self._eye_nv.copy()
         to_c[:3, :] = com_jac
         to_c[3:6, 3:6] = rot
         # Invert: omega_local = R^T omega_b; v_local = R^T (xdot_c - J_w omega_local - J_q qdot),
         # using that J_com's linear-base block is R.
-        from_c = np.eye(nv)
+        from_c = self._eye_nv.copy()
         rt = rot.T
         from_c[:3, :3] = rt
         from_c[3:6, 3:6] = rt

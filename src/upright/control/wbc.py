@@ -32,6 +32,7 @@ contacts.py); a released contact is dropped and its chain joints join the free s
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,6 +63,22 @@ def rotational_spring(rotation: np.ndarray, rotation_cmd: np.ndarray, stiffness:
     eps = np.array([quat.x, quat.y, quat.z])
     e = eta * np.eye(3) - pin.skew(eps)
     return rotation @ (2.0 * e.T @ (stiffness * eps))
+
+
+def _solve_sym3(a: np.ndarray, b: np.ndarray, damping: float) -> np.ndarray:
+    """x with (a + damping I) x = b for a symmetric 3x3 ``a``, by the adjugate (numpy's solve costs ~10 us)."""
+    a00, a01, a02, a11, a12, a22 = a[0, 0] + damping, a[0, 1], a[0, 2], a[1, 1] + damping, a[1, 2], a[2, 2] + damping
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    b0, b1, b2 = b
+    return (
+        np.array([c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2, c02 * b0 + c12 * b1 + c22 * b2]) / det
+    )
 
 
 @dataclass(frozen=True)
@@ -150,6 +167,8 @@ class WbcResult:
         releasing: contacts being released.
         free_joints: indices of the joints under joint impedance.
         tau_clipped: whether the final clip to tau_bar changed a torque (only on a fallback).
+        timing: wall-clock seconds of the stages of this tick (commanded motion, feedforward and impedance;
+            QP build; QP solve; torques and the rest).
     """
 
     tau: np.ndarray
@@ -161,6 +180,7 @@ class WbcResult:
     releasing: tuple[str, ...]
     free_joints: np.ndarray
     tau_clipped: bool
+    timing: dict[str, float]
 
 
 class PassivityWbc:
@@ -179,6 +199,8 @@ class PassivityWbc:
         self._chains = {name: self._chain(name) for name in robot.contact_specs}
         self._rnea_data = robot.model.createData()
         self._rotations: dict[str, np.ndarray] = {}
+        self._zero_nv = np.zeros(robot.nv)
+        self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
 
     def _chain(self, contact: str) -> np.ndarray:
         """Joint indices between the base and a contact, within its limb's group (legs or arms)."""
@@ -189,6 +211,16 @@ class PassivityWbc:
         fid = model.getFrameId(contact)
         support = model.supports[model.frames[fid].parentJoint]
         return np.array([self.robot.joint_index(model.names[j]) for j in support if model.names[j] in limb], int)
+
+    def _free_joints(self, active: tuple[str, ...]) -> np.ndarray:
+        """Indices of the joints in no active contact's chain (cached per contact set)."""
+        free = self._free_cache.get(active)
+        if free is None:
+            in_chain = np.zeros(self.robot.n_joints, bool)
+            for name in active:
+                in_chain[self._chains[name]] = True
+            free = self._free_cache[active] = np.flatnonzero(~in_chain)
+        return free
 
     # -- contact set -------------------------------------------------------------------------------------
     def add_contact(self, contact: Contact) -> None:
@@ -210,16 +242,14 @@ class PassivityWbc:
 
     # -- per tick ----------------------------------------------------------------------------------------
     def command(self, terms: ModelTerms, reference: WbcReference, t: float) -> WbcResult:
+        start = time.perf_counter()
         robot = self.robot
         for name in [n for n, c in self.contacts.items() if c.is_released(t)]:
             del self.contacts[name]
         contacts = list(self.contacts.values())
         kin = [terms.contacts[c.name] for c in contacts]
         n = robot.n_joints
-        in_chain = np.zeros(n, bool)
-        for c in contacts:
-            in_chain[self._chains[c.name]] = True
-        free = np.flatnonzero(~in_chain)
+        free = self._free_joints(tuple(c.name for c in contacts))
 
         # (3): commanded motion in Pinocchio's coordinates.
         nu_cmd, nudot_cmd = self._commanded_motion(terms, reference, kin, free)
@@ -246,11 +276,13 @@ class PassivityWbc:
         s_tau_imp[free] = tau_imp[free]
         for contact, k in zip(contacts, kin, strict=True):
             if isinstance(contact, PointContact):
+                # N^T tau with N = I - J^+ J, J^+ = J^T (J J^T + lambda I)^{-1} (3 x 7 arm Jacobian).
                 chain = self._chains[contact.name]
                 jac = k.jacobian[:, 6 + chain]
-                null = np.eye(len(chain)) - np.linalg.pinv(jac, rcond=1e-6) @ jac
-                s_tau_imp[chain] += null.T @ tau_imp[chain]
+                t_chain = tau_imp[chain]
+                s_tau_imp[chain] += t_chain - jac.T @ _solve_sym3(jac @ jac.T, jac @ t_chain, 1e-8)
         tau0 = tau_ff - s_tau_imp
+        mid = time.perf_counter()
         jprime = np.vstack([k.joint_jacobian for k in kin]) if kin else np.zeros((0, n))
         solution = self.qp.solve(
             contacts, [k.adjoint for k in kin], [k.rotation for k in kin], jprime, desired, tau0, self.tau_limit, t
@@ -261,6 +293,13 @@ class PassivityWbc:
             tau = tau0 - jprime.T @ solution.vector  # (7)
         self._rotations = {k.name: k.rotation for k in kin}
         clipped = np.clip(tau, -self.tau_limit, self.tau_limit)
+        end = time.perf_counter()
+        timing = {
+            "reference_and_feedforward": mid - start,
+            "qp_build": solution.build_time,
+            "qp_solve": solution.solve_time,
+            "torques": end - mid - solution.build_time - solution.solve_time,
+        }
         result = WbcResult(
             tau=clipped,
             torque_ratio=np.abs(clipped) / robot.effort_limit,
@@ -271,6 +310,7 @@ class PassivityWbc:
             releasing=tuple(c.name for c in contacts if c.releasing),
             free_joints=free,
             tau_clipped=bool(np.any(clipped != tau)),
+            timing=timing,
         )
         self._last = result
         return result
@@ -282,6 +322,8 @@ class PassivityWbc:
         n = self.robot.n_joints
         vc = np.concatenate([ref.com_velocity, ref.base_angular_velocity])
         ac = np.concatenate([ref.com_acceleration, ref.base_angular_acceleration])
+        if not (vc.any() or ac.any() or ref.joint_velocities[free].any() or ref.joint_accelerations[free].any()):
+            return self._zero_nv, self._zero_nv  # a still reference commands no motion
         rows = [k.joint_jacobian for k in kin]
         rhs_v = [-(k.adjoint @ vc) for k in kin]
         rhs_a = [-(k.adjoint @ ac) for k in kin]
@@ -292,8 +334,6 @@ class PassivityWbc:
         rhs_a.append(ref.joint_accelerations[free])
         mat = np.vstack(rows)
         rhs = np.column_stack([np.concatenate(rhs_v), np.concatenate(rhs_a)])
-        if not np.any(rhs) and not np.any(vc) and not np.any(ac):
-            return np.zeros(self.robot.nv), np.zeros(self.robot.nv)
         qdots = np.linalg.lstsq(mat, rhs, rcond=None)[0]
         nu = terms.from_centroidal @ np.concatenate([vc, qdots[:, 0]])
         nudot = terms.from_centroidal @ np.concatenate([ac, qdots[:, 1]])

@@ -17,6 +17,7 @@ else zero wrenches. The status says which, and the WBC clips torques to the limi
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from enum import StrEnum
@@ -76,6 +77,7 @@ class WrenchSolution:
         wrenches: contact name -> wrench on the robot (world-aligned at the contact point).
         com_wrench: realized CoM wrench Ad^T w (N, N m about the CoM).
         desired: desired CoM wrench w_d.
+        build_time: time (s) to fill the QP matrices.
         solve_time: DAQP solve time (s).
         iterations: DAQP iterations.
         active_constraints: number of rows at their bound.
@@ -86,11 +88,32 @@ class WrenchSolution:
     wrenches: dict[str, np.ndarray]
     com_wrench: np.ndarray
     desired: np.ndarray
+    build_time: float
     solve_time: float
     iterations: int
     active_constraints: int
     max_violation: float
     vector: np.ndarray
+
+
+@dataclass(frozen=True)
+class _QpBuffers:
+    """Matrices of one contact set's QP, allocated once and filled in place every tick."""
+
+    blocks: WrenchBlocks
+    a: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    regularization: np.ndarray  # 2 eps I, the Hessian of eps ||w||^2
+
+    @staticmethod
+    def allocate(contacts: list[Contact], n_joints: int, eps: float) -> _QpBuffers:
+        blocks = WrenchBlocks.of(contacts)
+        n_rows = sum(c.rows(np.eye(3), 0.0)[0].shape[0] for c in contacts) + n_joints
+        lower = np.full(n_rows, -1e30)  # contact rows are one-sided; torque rows get their lower bound per tick
+        return _QpBuffers(
+            blocks, np.zeros((n_rows, blocks.size)), np.zeros(n_rows), lower, 2.0 * eps * np.eye(blocks.size)
+        )
 
 
 class WrenchDistribution:
@@ -101,6 +124,7 @@ class WrenchDistribution:
         self._weights = np.concatenate([self.config.force_weight, self.config.moment_weight])
         self._models: dict[tuple[str, ...], daqp.Model] = {}
         self._last: dict[tuple[str, ...], np.ndarray] = {}
+        self._buffers: dict[tuple[str, ...], _QpBuffers] = {}
         self.fallbacks = 0
 
     def solve(
@@ -126,29 +150,34 @@ class WrenchDistribution:
             tau_limit: tau_bar (n), symmetric torque bound.
             t: time (s), for release ramps.
         """
-        blocks = WrenchBlocks.of(contacts)
+        build_start = time.perf_counter()
         key = tuple(c.name for c in contacts)
-        n = blocks.size
+        buffers = self._buffers.get(key)
+        if buffers is None:
+            buffers = self._buffers[key] = _QpBuffers.allocate(
+                contacts, joint_jacobian.shape[1], self.config.regularization
+            )
+        blocks, a, bu, bl = buffers.blocks, buffers.a, buffers.upper, buffers.lower
         g = np.hstack([ad.T for ad in adjoints]) if contacts else np.zeros((6, 0))
-        hess = 2.0 * (g.T @ (self._weights[:, None] * g) + self.config.regularization * np.eye(n))
+        hess = 2.0 * (g.T @ (self._weights[:, None] * g)) + buffers.regularization
         grad = -2.0 * g.T @ (self._weights * desired)
-        rows, upper = [], []
+        row = 0
         for c, rot in zip(contacts, rotations, strict=True):
             a_c, b_c = c.rows(rot, t)
-            block = np.zeros((a_c.shape[0], n))
-            block[:, blocks.slices[c.name]] = a_c
-            rows.append(block)
-            upper.append(b_c)
-        contact_rows = np.vstack(rows)
-        contact_upper = np.concatenate(upper)
+            m = a_c.shape[0]
+            a[row : row + m, blocks.slices[c.name]] = a_c  # the other blocks of these rows stay zero
+            bu[row : row + m] = b_c
+            row += m
         # (22): tau_lo - tau0 <= -J'^T w <= tau_hi - tau0
-        a = np.vstack([contact_rows, -joint_jacobian.T])
-        bu = np.concatenate([contact_upper, tau_limit - tau0])
-        bl = np.concatenate([np.full(contact_upper.shape, -1e30), -tau_limit - tau0])
+        a[row:] = -joint_jacobian.T
+        bu[row:] = tau_limit - tau0
+        bl[row:] = -tau_limit - tau0
+        build_time = time.perf_counter() - build_start
         start = time.perf_counter()
         x, exitflag, iterations, lam = self._daqp(key, hess, grad, a, bu, bl)
+        a, bu, bl = a.copy(), bu.copy(), bl.copy()  # for the residuals below, before the buffers are reused
         elapsed = time.perf_counter() - start
-        if exitflag == 1 and x is not None and np.all(np.isfinite(x)):
+        if exitflag == 1 and x is not None and math.isfinite(float(x @ x)):
             status = QpStatus.OPTIMAL
             self._last[key] = x.copy()
         else:
@@ -163,6 +192,7 @@ class WrenchDistribution:
             wrenches={name: x[s].copy() for name, s in blocks.slices.items()},
             com_wrench=g @ x,
             desired=desired.copy(),
+            build_time=build_time,
             solve_time=elapsed,
             iterations=int(iterations),
             active_constraints=int(np.count_nonzero(np.abs(lam) > 1e-12)),
