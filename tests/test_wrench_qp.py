@@ -149,3 +149,26 @@ def test_closed_form_3x3_solve_matches_numpy() -> None:
         jac = rng.normal(size=(3, 7))
         a, b = jac @ jac.T, rng.normal(size=3)
         np.testing.assert_allclose(_solve_sym3(a, b, 1e-8), np.linalg.solve(a + 1e-8 * np.eye(3), b), rtol=1e-9)
+
+
+def test_a_released_contact_leaves_the_qp_and_can_come_back(talos: RobotModel) -> None:
+    q = talos.standing_configuration()
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, FEET):
+        wbc.add_contact(c)
+    terms = talos.update(q, np.zeros(talos.nv))
+    reference = WbcReference.hold(terms.com, np.eye(3), q[7:])
+    before = wbc.command(terms, reference, 0.0)
+    load = before.qp.wrenches["left_foot"][2]
+    wbc.release("left_foot", 0.0, duration=0.1)
+    during = wbc.command(terms, reference, 0.05)
+    assert during.releasing == ("left_foot",)
+    assert during.qp.wrenches["left_foot"][2] <= 0.5 * load + 1e-6  # the ramp caps the normal force
+    leg = wbc._chains["left_foot"]
+    assert not set(leg) & set(during.free_joints)
+    after = wbc.command(terms, reference, 0.1)
+    assert after.active_contacts == ("right_foot",)
+    assert set(leg) <= set(after.free_joints)  # the swing leg is under joint impedance
+    wbc.add_contact(foot_contacts(talos, FEET)[0])
+    again = wbc.command(terms, reference, 0.2)
+    assert set(again.active_contacts) == {"left_foot", "right_foot"} and again.qp.status is QpStatus.OPTIMAL
