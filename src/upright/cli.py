@@ -4,6 +4,8 @@
     upright export-mjcf SCENE -o FILE            write the simulated robot + scene as MJCF
     upright hold SCENE [--out DIR] [--no-video]  hold the standing pose with gravity compensation + joint PD
     upright bench [--ticks N] [--json]           time the controller tick on the two-hand wall lean
+    upright list                                 the shipped scenarios
+    upright run SCENARIO [--out DIR] [--set KEY=VALUE]... [--no-video]   stand up, write metrics/plots/video
 
 A user mistake prints one line ``upright: error: ...`` and exits with status 2; no traceback.
 """
@@ -40,10 +42,69 @@ def _parser() -> argparse.ArgumentParser:
     hold.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default: 5)")
     hold.add_argument("--out", type=Path, default=None, help="output folder (default: runs/hold-SCENE)")
     hold.add_argument("--no-video", action="store_true", help="do not render the video")
+    sub.add_parser("list", help="list the shipped scenarios")
+    run = sub.add_parser("run", help="run a standing-up scenario; write metrics, log, plots and video")
+    run.add_argument("scenario", metavar="SCENARIO", help="a name from `upright list`, or a scenario .toml file")
+    run.add_argument("--out", type=Path, default=None, help="output folder (default: runs/SCENARIO)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key (dotted path, TOML value), e.g. --set initial.com_x=0.22",
+    )
+    run.add_argument("--no-video", action="store_true", help="do not render the video")
+    run.add_argument("--no-plots", action="store_true", help="do not draw the plots")
+
     bench = sub.add_parser("bench", help="time each stage of the controller tick (two-hand wall lean)")
     bench.add_argument("--ticks", type=int, default=5000, help="control ticks to time (default: 5000)")
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     return parser
+
+
+def _cmd_list() -> int:
+    from upright.scenarios import describe, scenario_names
+
+    for name in scenario_names():
+        print(f"{name:10s} {describe(name)}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from upright.scenarios import load_scenario
+    from upright.scenarios.run import print_progress, run_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    out: Path = args.out or Path("runs") / scenario.name
+    print(f"running {scenario.name}: {scenario.description}")
+    result = run_scenario(scenario, out, video=not args.no_video, plots=not args.no_plots, progress=print_progress)
+    m = result.metrics
+    ev = m.events
+    causes = ", ".join(f"{k}: {v}" for k, v in sorted(ev.detach_cause.items())) or "-"
+
+    def fmt(x: float | None) -> str:
+        return "-" if x is None else f"{x:.3f} s"
+
+    rows = [
+        ("success", str(m.success) + ("" if m.success else f"  ({m.failure_reason})")),
+        ("push start", fmt(ev.push_start)),
+        ("hands detach (L / R)", f"{fmt(ev.hand_detach_left)} / {fmt(ev.hand_detach_right)}  ({causes})"),
+        ("switch", fmt(ev.switch)),
+        ("settled", fmt(ev.settled)),
+        ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.peak_com_wrench_x / (9.81 * 90.27):.2f} m g)"),
+        ("max CoM acceleration x", f"{m.max_com_acc_x:.2f} m/s^2"),
+        ("max CoM speed x", f"{m.max_com_vel_x:.3f} m/s"),
+        ("max |tau| / limit", f"{m.max_torque_ratio:.3f}"),
+        ("QP failures", str(m.qp_failures)),
+        ("final CoM", "[" + ", ".join(f"{x:.3f}" for x in m.final_com) + "] m"),
+        ("wall time", f"{m.wall_time:.1f} s for {m.sim_time:.1f} s simulated"),
+    ]
+    for key, value in rows:
+        print(f"  {key:24s} {value}")
+    for path in result.written:
+        print(f"  wrote {path}")
+    return 0 if m.success else 1
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -160,6 +221,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_hold(args)
         if args.command == "bench":
             return _cmd_bench(args)
+        if args.command == "list":
+            return _cmd_list()
+        if args.command == "run":
+            return _cmd_run(args)
     except UprightError as exc:
         print(f"upright: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -20,7 +20,8 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
 5. Torques (7): ``tau = tau_ff - J'^T w_ct - S_f^T tau_f^imp``, clipped to ``tau_bar`` (never exceeded even on a
    fallback). When the QP fails, the last optimal distribution of the same contact set is used; when there is
    none, the declared fallback is a damping-only torque ``-D_f qdot``. The joint impedance
-   ``tau_f^imp = K_f (q - q^cmd) + D_f (qdot - qdot^cmd)`` acts on the free joints: those in no contact chain
+   ``tau_f^imp = K_f (q - q^cmd) + D_f (qdot - qdot^cmd)``, saturated at half of ``tau_bar`` so that no free
+   joint's own impedance can make (22) infeasible, acts on the free joints: those in no contact chain
    (the torso, an arm whose hand is off; a leg whose foot is down and an arm whose hand pushes are contact
    chains). An arm whose hand is a point contact keeps 4 of its 7 degrees of freedom free; their impedance is
    applied through the null space projector of the hand's arm Jacobian, ``N^T tau_imp``, so it shapes the
@@ -212,7 +213,11 @@ class PassivityWbc:
         support = model.supports[model.frames[fid].parentJoint]
         return np.array([self.robot.joint_index(model.names[j]) for j in support if model.names[j] in limb], int)
 
-    def _free_joints(self, active: tuple[str, ...]) -> np.ndarray:
+    def active_contact_names(self, t: float) -> tuple[str, ...]:
+        """The contacts that the next `command` at time ``t`` will use (those not yet fully released)."""
+        return tuple(n for n, c in self.contacts.items() if not c.is_released(t))
+
+    def free_joints(self, active: tuple[str, ...]) -> np.ndarray:
         """Indices of the joints in no active contact's chain (cached per contact set)."""
         free = self._free_cache.get(active)
         if free is None:
@@ -249,7 +254,7 @@ class PassivityWbc:
         contacts = list(self.contacts.values())
         kin = [terms.contacts[c.name] for c in contacts]
         n = robot.n_joints
-        free = self._free_joints(tuple(c.name for c in contacts))
+        free = self.free_joints(tuple(c.name for c in contacts))
 
         # (3): commanded motion in Pinocchio's coordinates.
         nu_cmd, nudot_cmd = self._commanded_motion(terms, reference, kin, free)
@@ -272,6 +277,8 @@ class PassivityWbc:
         tau_imp = self.kf * (terms.q[7:] - reference.joint_positions) + self.df * (
             terms.v[6:] - reference.joint_velocities
         )
+        # Saturated at half the torque bound, so that the free joints' rows of (22) stay feasible.
+        tau_imp = np.clip(tau_imp, -0.5 * self.tau_limit, 0.5 * self.tau_limit)
         s_tau_imp = np.zeros(n)
         s_tau_imp[free] = tau_imp[free]
         for contact, k in zip(contacts, kin, strict=True):

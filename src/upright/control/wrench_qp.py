@@ -11,8 +11,9 @@ per-axis weight. DAQP's workspace is set up once per contact set and updated in 
 previous solution seeds the next (warm start).
 
 When DAQP reports no optimal solution (infeasible limits, iteration limit), the declared fallback is, in order:
-the last optimal solution of the same contact set, clipped into the current normal-force bounds by scaling;
-else zero wrenches. The status says which, and the WBC clips torques to the limits in any case.
+each active contact's wrench of the last optimal solve it took part in (whatever the contact set was then),
+scaled into the current normal-force bounds; else zero wrenches. The status says which, and the WBC clips
+torques to the limits in any case.
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ class WrenchDistribution:
         self.config = config or WrenchQpConfig()
         self._weights = np.concatenate([self.config.force_weight, self.config.moment_weight])
         self._models: dict[tuple[str, ...], daqp.Model] = {}
-        self._last: dict[tuple[str, ...], np.ndarray] = {}
+        self._last: dict[str, np.ndarray] = {}  # contact name -> its wrench in the last optimal solve
         self._buffers: dict[tuple[str, ...], _QpBuffers] = {}
         self.fallbacks = 0
 
@@ -179,11 +180,13 @@ class WrenchDistribution:
         elapsed = time.perf_counter() - start
         if exitflag == 1 and x is not None and math.isfinite(float(x @ x)):
             status = QpStatus.OPTIMAL
-            self._last[key] = x.copy()
+            for name, s in blocks.slices.items():
+                self._last[name] = x[s].copy()
         else:
             self.fallbacks += 1
-            x = self._fallback(key, contacts, rotations, blocks, t)
-            status = QpStatus.FALLBACK_LAST if key in self._last else QpStatus.FALLBACK_ZERO
+            x = self._fallback(contacts, rotations, blocks, t)
+            known = all(c.name in self._last for c in contacts)
+            status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
             iterations, lam = 0, np.zeros(len(bu))
         ax = a @ x
         violation = float(max(np.max(ax - bu), np.max(bl - ax))) if len(bu) else 0.0
@@ -221,15 +224,15 @@ class WrenchDistribution:
         )
 
     def _fallback(
-        self, key: tuple[str, ...], contacts: list[Contact], rotations: list[np.ndarray], blocks: WrenchBlocks, t: float
+        self, contacts: list[Contact], rotations: list[np.ndarray], blocks: WrenchBlocks, t: float
     ) -> np.ndarray:
-        last = self._last.get(key)
-        if last is None:
+        if not all(c.name in self._last for c in contacts):
             return np.zeros(blocks.size)
-        x = last.copy()
+        x = np.zeros(blocks.size)
         for c, rot in zip(contacts, rotations, strict=True):
-            _, hi = c.normal_force_bounds(t)
             s = blocks.slices[c.name]
+            x[s] = self._last[c.name]
+            _, hi = c.normal_force_bounds(t)
             normal = c.normal_force(x[s], rot)
             if normal > hi:
                 x[s] *= hi / normal

@@ -68,6 +68,7 @@ def g1() -> RobotSpec:
         elbows=("left_elbow_joint", "right_elbow_joint"),
         elbow_straight=1.342,
         shoulder_links=("left_shoulder_yaw_link", "right_shoulder_yaw_link"),
+        torso_link="torso_link",
         standing_pose=standing,
         armature=0.01,
     )

@@ -100,6 +100,7 @@ class RobotSpec:
         elbow_straight: elbow angle (rad) at which the arm is straight: the distance from the shoulder centre to
             the hand contact point is largest there, and the arm cannot push further (the singularity).
         shoulder_links: (left, right) links whose origin is the shoulder's centre of rotation.
+        torso_link: the upper-body link that external pushes act on.
         standing_pose: joint name -> angle (rad) of the nominal standing pose; joints left out are at 0.
         armature: rotor inertia reflected to every actuated joint (kg m^2), used by both models alike.
         collision_skip_links: links that get no collision geometry in MuJoCo (besides those replaced by the
@@ -116,6 +117,7 @@ class RobotSpec:
     elbows: tuple[str, str]
     elbow_straight: float
     shoulder_links: tuple[str, str]
+    torso_link: str
     standing_pose: Mapping[str, float] = field(default_factory=dict)
     armature: float = 0.0
     collision_skip_links: tuple[str, ...] = ()

@@ -101,6 +101,7 @@ def talos() -> RobotSpec:
         elbows=("arm_left_4_joint", "arm_right_4_joint"),
         elbow_straight=-0.119,
         shoulder_links=("arm_left_3_link", "arm_right_3_link"),
+        torso_link="torso_2_link",
         standing_pose=_HALF_SITTING,
         armature=0.1,
     )

@@ -1,0 +1,223 @@
+"""Centroidal angular momentum: the reference of Sec. III-D and the whole-body motion optimizer of Sec. II-C.
+
+**Reference (19)-(21).** In the push phase ``l_c^ref = 0`` (19). In the rising phase only the y component is
+shaped, from the DCM's x:
+
+- ``|xi_x| >= x_cor - x_off`` (DCM outside the shrunk support): ``tau_y^ref = -sign(xi_x) (x_cor - x_off -
+  |xi_x|) w_c^z`` (20). The paper prints ``-(x_cor - x_off - xi_x) w_c^z``, which is this for ``xi_x > 0`` (the
+  wall) but jumps at the boundary for ``xi_x < 0`` (the chair); the symmetric form is continuous on both sides.
+- ``x_th <= |xi_x| < x_cor - x_off``: ``tau_y^ref = 0``, the CAM stays.
+- ``|xi_x| < x_th``: ``taudot_y^ref = -K_d^l tau_y^ref - K_p^l l_c,y^ref`` (21), Euler-integrated.
+
+``l_c,y^ref`` integrates ``tau_y^ref`` (Euler); x and z are regulated to zero the same way as (21).
+
+**Optimizer (8)-(10).** The task velocity ``xdot`` is split into the adjusted ``xdot_a`` (the waist angular
+velocity from the start; the joint rates of an arm once its hand has let go) and the unchanged ``xdot_u`` (the
+CoM velocity, the other free joints). With ``Abar = A J^{-1}`` (8), where the joints of contact chains follow
+the contacts through (3), the QP
+
+    minimize    || xdot_a - xdot_a^d ||^2,   xdot_a^d = xdot_a^ref + K_p (x_a^ref - x_a^opt)      (10)
+    subject to  Abar_a xdot_a = l_c^ref - Abar_u xdot_u^ref                                         (9)
+                |xdot_a| <= rate limits
+
+is solved with DAQP; (10) is the paper's posture law written as a velocity. The optimized posture ``x_a^opt``
+integrates ``xdot_a^opt`` (clamped to the joint limits); it is the state the two problems (full contact, double
+support) share, so the commanded trajectory is continuous when the arms join (IV-A). Should (9) and the rate
+limits be incompatible, the equality is relaxed into a heavily weighted cost, and the result says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+import pinocchio as pin
+
+from upright.model import ModelTerms
+
+
+@dataclass(frozen=True)
+class CamReferenceConfig:
+    """Gains of (21) (1/s, 1/s^2) and the support geometry (m) of (20)."""
+
+    x_cor: float
+    x_off: float
+    x_th: float
+    kd: float = 20.0
+    kp: float = 100.0
+
+
+class CamReference:
+    """l_c^ref and tau_y^ref of the module docstring."""
+
+    def __init__(self, config: CamReferenceConfig) -> None:
+        self.config = config
+        self.l_ref = np.zeros(3)
+        self.tau_ref = np.zeros(3)
+        self.regime = "push"
+
+    def update(self, rising: bool, xi_x: float, force_z: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt``; returns (l_c^ref, its rate tau^ref)."""
+        c = self.config
+        if not rising:
+            self.regime = "push"
+            self.l_ref[:] = 0.0  # (19)
+            self.tau_ref[:] = 0.0
+            return self.l_ref.copy(), self.tau_ref.copy()
+        edge = c.x_cor - c.x_off
+        if abs(xi_x) >= edge:
+            self.regime = "outside"
+            self.tau_ref[1] = -math.copysign(1.0, xi_x) * (edge - abs(xi_x)) * force_z  # (20)
+        elif abs(xi_x) >= c.x_th:
+            self.regime = "margin"
+            self.tau_ref[1] = 0.0
+        else:
+            self.regime = "inside"
+            self.tau_ref[1] += dt * (-c.kd * self.tau_ref[1] - c.kp * self.l_ref[1])  # (21)
+        for axis in (0, 2):  # regulated to zero by the same law
+            self.tau_ref[axis] += dt * (-c.kd * self.tau_ref[axis] - c.kp * self.l_ref[axis])
+        self.l_ref += dt * self.tau_ref
+        return self.l_ref.copy(), self.tau_ref.copy()
+
+
+@dataclass(frozen=True)
+class CamOptimizerConfig:
+    """Posture gains K_p of (10) (1/s) and rate limits (rad/s) of the adjusted DoFs."""
+
+    waist_gain: float = 10.0
+    arm_gain: float = 10.0
+    waist_rate_limit: float = 3.0
+    arm_rate_limit: float = 3.0
+
+
+@dataclass(frozen=True)
+class CamSolution:
+    """One solve: the optimized waist orientation and rate (world), arm joints, and how well (9) holds."""
+
+    base_rotation: np.ndarray
+    base_angular_velocity: np.ndarray
+    arm_positions: np.ndarray
+    arm_velocities: np.ndarray
+    adjusted_arm_joints: np.ndarray
+    cam: np.ndarray
+    cam_ref: np.ndarray
+    equality_residual: float
+    relaxed: bool
+
+
+class CamOptimizer:
+    """The whole-body motion optimizer of the module docstring, with its state (x_a^opt)."""
+
+    def __init__(
+        self,
+        base_rotation: np.ndarray,
+        joint_positions: np.ndarray,
+        arm_joints: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        config: CamOptimizerConfig | None = None,
+    ) -> None:
+        self.config = config or CamOptimizerConfig()
+        self.rotation = np.array(base_rotation, dtype=float)
+        self.arm_joints = np.asarray(arm_joints, dtype=int)
+        self.arm_positions = np.array(joint_positions, dtype=float)[self.arm_joints]
+        self._lower = np.asarray(lower, dtype=float)[self.arm_joints]
+        self._upper = np.asarray(upper, dtype=float)[self.arm_joints]
+
+    def abar(self, terms: ModelTerms, contacts: list[str], free: np.ndarray) -> np.ndarray:
+        """Abar of (8) on (xdot_c, omega_b, qdot_free): the CAM per unit task velocity, the joints of contact
+        chains following the contacts by (3) (minimum-norm, as the WBC's commanded motion)."""
+        n = terms.q.size - 7
+        kin = [terms.contacts[c] for c in contacts]
+        select = np.zeros((len(free), n))
+        select[np.arange(len(free)), free] = 1.0
+        mat = np.vstack([*(k.joint_jacobian for k in kin), select])
+        rhs = np.zeros((mat.shape[0], 6 + len(free)))
+        row = 0
+        for k in kin:
+            rows = k.joint_jacobian.shape[0]
+            rhs[row : row + rows, :6] = -k.adjoint
+            row += rows
+        rhs[row:, 6:] = np.eye(len(free))
+        qdot_map = np.linalg.lstsq(mat, rhs, rcond=None)[0]  # qdot = qdot_map (v_c, qdot_free)
+        a = terms.cam_matrix
+        out = a[:, 6:] @ qdot_map
+        out[:, :6] += a[:, :6]
+        return out
+
+    def solve(
+        self,
+        terms: ModelTerms,
+        contacts: list[str],
+        free: np.ndarray,
+        adjusted_arms: np.ndarray,
+        l_ref: np.ndarray,
+        com_velocity_ref: np.ndarray,
+        rotation_ref: np.ndarray,
+        omega_ref: np.ndarray,
+        joint_ref: np.ndarray,
+        joint_velocity_ref: np.ndarray,
+        dt: float,
+    ) -> CamSolution:
+        """One step of the optimizer; ``adjusted_arms`` are joint indices (subset of ``free``) it may move."""
+        c = self.config
+        abar = self.abar(terms, contacts, free)
+        free_list = list(free)
+        arm_cols = [6 + free_list.index(j) for j in adjusted_arms]
+        adjusted = [3, 4, 5, *arm_cols]
+        unchanged = [i for i in range(abar.shape[1]) if i not in adjusted]
+        x_ref_dot = np.concatenate([com_velocity_ref, omega_ref, joint_velocity_ref[free]])
+        a_a, a_u = abar[:, adjusted], abar[:, unchanged]
+        target = l_ref - a_u @ x_ref_dot[unchanged]  # (9)
+        arm_slot = {int(j): k for k, j in enumerate(self.arm_joints)}
+        arm_idx = np.array([arm_slot[int(j)] for j in adjusted_arms], dtype=int)
+        rot_err = self.rotation @ pin.log3(self.rotation.T @ rotation_ref)  # x_a^ref - x_a^opt, world
+        desired = np.concatenate(
+            [
+                omega_ref + c.waist_gain * rot_err,  # (10)
+                joint_velocity_ref[adjusted_arms]
+                + c.arm_gain * (joint_ref[adjusted_arms] - self.arm_positions[arm_idx]),
+            ]
+        )
+        k = len(adjusted)
+        limit = np.concatenate([np.full(3, c.waist_rate_limit), np.full(len(arm_cols), c.arm_rate_limit)])
+        bu = np.concatenate([limit, target])
+        bl = np.concatenate([-limit, target])
+        sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
+        x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, bu, bl, sense)
+        relaxed = flag != 1
+        if relaxed:  # (9) and the rate limits conflict: weight (9) heavily instead
+            w = 1e4
+            x, _, flag, _ = daqp.solve(
+                np.eye(k) + w * a_a.T @ a_a, -desired - w * a_a.T @ target, np.zeros((0, k)), limit, -limit
+            )
+            if flag != 1:
+                x = np.clip(desired, -limit, limit)
+        x = np.asarray(x, dtype=float)
+        omega = x[:3]
+        self.rotation = pin.exp3(omega * dt) @ self.rotation
+        qdot = np.zeros(len(self.arm_joints))
+        qdot[arm_idx] = x[3:]
+        moved = np.clip(self.arm_positions + dt * qdot, self._lower, self._upper)  # x_a^opt stays in the limits
+        qdot = (moved - self.arm_positions) / dt
+        self.arm_positions = moved
+        cam = a_a @ x + a_u @ x_ref_dot[unchanged]
+        return CamSolution(
+            self.rotation.copy(),
+            omega,
+            self.arm_positions.copy(),
+            qdot,
+            np.asarray(adjusted_arms),
+            cam,
+            l_ref.copy(),
+            float(np.linalg.norm(cam - l_ref)),
+            relaxed,
+        )
+
+    def adopt_arms(self, joint_positions: np.ndarray, joints: np.ndarray) -> None:
+        """Start the given arm joints of x_a^opt from ``joint_positions`` (their value when they join)."""
+        slot = {int(j): k for k, j in enumerate(self.arm_joints)}
+        for j in joints:
+            self.arm_positions[slot[int(j)]] = joint_positions[int(j)]

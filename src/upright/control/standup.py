@@ -1,0 +1,430 @@
+"""The standing-up strategy (Sec. III, IV-A): balance -> push -> rising -> standing, on top of the WBC.
+
+World frame {I}: origin between the feet, x toward the wall / out of the chair, z up. ``x0`` is the CoM's x at
+the start; the push drives the CoM toward the feet, i.e. along ``-sign(x0)``.
+
+- **Balance** until ``push_start``: hold the initial posture.
+- **Push** (III-A). On x, the smoothed constant acceleration (11), (25)
+  ``a^ref = -sign(x0) K (t - t0) / (t - t0 + K_t)`` is the CoM acceleration command (the feedforward of (6));
+  the x part of the CoM impedance is nulled by commanding the observer's position and velocity. The
+  saturation rule of IV-A: the commanded velocity is the integral of ``a^ref`` but never exceeds the
+  estimated velocity in magnitude, i.e. once the robot cannot follow, the command saturates at what it does.
+  On z, the inverted pendulum (12)-(13) of length ``l = |(x0, z0)|`` pivoting at the feet centre. On y, zero.
+- **Switch** (III-B): (17) is evaluated every tick on the observer's DCM and VRP with ``v_f^x = 0``.
+- **Rising** (III-C): the references go to x = y = 0 and z = z_f of (18). The paper commands zero x and y
+  directly; a step of the x reference from where the CoM is at the switch (about 0.1 m ahead, moving back at
+  0.3 m/s) makes the spring pull the CoM further back until it has passed the feet, and Talos falls on its back.
+  So on every axis the reference follows the DCM plan that (15)-(16) assume: the VRP goes linearly, in T-bar,
+  from the value that (15) implies for the DCM at the switch to its final value (0, 0, z_f), and the CoM
+  reference integrates ``xdot = (xi - x)/b`` from where the CoM is. The push ends with this plan, which
+  starts at the VRP of the push and so continues its force smoothly.
+- **Standing**: once the CoM speed stays below ``settle_speed`` and the DCM inside the support polygon shrunk
+  by x_off for ``settle_time``, the references hold; the CAM optimizer stops (the standing-up motion is over)
+  and the waist and arms return smoothly from its last output to the upright posture (see `_return_to_posture`).
+- **Hands** detach (the WBC's smooth release) at the switch, or earlier when an elbow comes within
+  ``elbow_threshold`` of straight: the paper's 40 degrees from the straight arm, which on Talos is the elbow
+  angle where the shoulder-to-hand distance is largest (``RobotSpec.elbow_straight``, -0.119 rad, not 0).
+  After a release the arm's joint reference moves to the standing pose.
+
+Where the paper gives no value: ``T-bar`` (the switch horizon) is not stated; 0.15 s makes (17) fire, for
+TORO's numbers, at a CoM speed near the paper's 0.44 m/s (see tests/test_dcm.py), and is the default here.
+``b`` uses the initial CoM height as the average height.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+import pinocchio as pin
+
+from upright.control import dcm
+from upright.control.balance import quintic
+from upright.control.cam import CamOptimizer, CamOptimizerConfig, CamReference, CamReferenceConfig, CamSolution
+from upright.control.observer import CoMObserver, ObserverConfig
+from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
+from upright.model import ModelTerms, RobotModel
+
+
+class Phase(StrEnum):
+    BALANCE = "balance"
+    PUSH = "push"
+    RISING = "rising"
+    STANDING = "standing"
+
+
+PHASE_CODES = {Phase.BALANCE: 0, Phase.PUSH: 1, Phase.RISING: 2, Phase.STANDING: 3}
+
+
+@dataclass(frozen=True)
+class StandUpConfig:
+    """Parameters of the strategy (paper values unless said).
+
+    Attributes:
+        push_start: time of the standing-up command (s); the paper's 0.1 s.
+        push_acceleration: K of (11) (m/s^2); 5.
+        push_smoothing: K_t of (25) (s); 0.05.
+        switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
+        elbow_threshold: detach a hand when its elbow is within this angle of straight (rad); 40 degrees.
+        hand_release_time: duration of a hand's release ramp (s).
+        posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
+        settle_speed: CoM speed below which the robot counts as still (m/s).
+        settle_time: how long it must stay still with the DCM inside the shrunk polygon (s).
+        x_off_ratio, x_th_ratio: x_off and x_th as fractions of x_cor (paper: 0.02 and 0.05 of 0.08 m).
+        observer: gains of (23)-(24).
+        max_height_gain: the final height of (18) is capped at the nominal standing CoM height plus this (m).
+            (18) follows the DCM and knows nothing of the legs: in the wall run it gives 0.94 m, above Talos's
+            straight-leg CoM height (0.931 m), and the knees hit their limit (and singularity) at 0 rad.
+        cam: gains and rate limits of the whole-body motion optimizer (10).
+        cam_kd, cam_kp: K_d^l (1/s) and K_p^l (1/s^2) of (21).
+        use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
+            as they are, a baseline).
+    """
+
+    push_start: float = 0.1
+    push_acceleration: float = 5.0
+    push_smoothing: float = 0.05
+    switch_horizon: float = 0.15
+    elbow_threshold: float = math.radians(40.0)
+    hand_release_time: float = 0.05
+    posture_time: float = 1.0
+    settle_speed: float = 0.05
+    settle_time: float = 0.2
+    x_off_ratio: float = 0.25
+    x_th_ratio: float = 0.625
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    max_height_gain: float = 0.02
+    cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
+    cam_kd: float = 20.0
+    cam_kp: float = 100.0
+    use_cam: bool = True
+
+
+@dataclass(frozen=True)
+class StandUpTick:
+    """What the strategy decided at one tick (world frame, SI)."""
+
+    t: float
+    phase: Phase
+    com_estimate: np.ndarray
+    velocity_estimate: np.ndarray
+    acceleration_estimate: np.ndarray
+    dcm: np.ndarray
+    vrp: np.ndarray
+    dcm_cutoff_x: float
+    reference: WbcReference
+    dcm_reference: np.ndarray
+    vrp_reference: np.ndarray
+    cam_ref: np.ndarray
+    tau_ref: np.ndarray
+    cam_regime: str
+    cam: CamSolution | None
+    wbc: WbcResult
+
+
+class StandUp:
+    """Drives a `PassivityWbc` through the phases of the module docstring. ``command(terms, t)`` makes it a
+    controller for `upright.run.simulate`; ``ticks`` keeps every tick's `StandUpTick`; ``events`` the times."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        wbc: PassivityWbc,
+        q0: np.ndarray,
+        config: StandUpConfig | None = None,
+        dt: float = 0.001,
+    ) -> None:
+        self.robot = robot
+        self.wbc = wbc
+        self.config = config or StandUpConfig()
+        self.dt = dt
+        self.q0 = np.array(q0, dtype=float)
+        self.x0 = robot.com(self.q0)
+        self.b = dcm.time_constant(float(self.x0[2]))
+        self.alpha = dcm.alpha(self.config.switch_horizon, self.b)
+        self.pendulum_length = float(np.hypot(self.x0[0], self.x0[2]))
+        self.direction = -math.copysign(1.0, float(self.x0[0]))
+        sole = robot.spec.soles[0]
+        self.x_cor = min(-sole.x_range[0], sole.x_range[1])  # half the foot length, on the short side
+        self.x_off = self.config.x_off_ratio * self.x_cor
+        self.x_th = self.config.x_th_ratio * self.x_cor
+        self.observer = CoMObserver(robot.mass, dt, self.config.observer)
+        self.phase = Phase.BALANCE
+        self.events: dict[str, float | None] = {
+            "push_start": None,
+            "hand_detach_left": None,
+            "hand_detach_right": None,
+            "switch": None,
+            "settled": None,
+        }
+        self.detach_cause: dict[str, str] = {}
+        self.ticks: list[StandUpTick] = []
+        self._base_rotation0 = pin.Quaternion(self.q0[3:7]).matrix()
+        standing = robot.standing_configuration()
+        self._standing = standing[7:]
+        self.max_height = float(robot.com(standing)[2]) + self.config.max_height_gain
+        self.final_height: float | None = None
+        self._velocity_cmd_x = 0.0
+        self._switch_time: float | None = None
+        self._plans: list[dcm.LinearVrpPlan] = []
+        self._plan_com = np.zeros(3)
+        self._plan_vel = np.zeros(3)
+        self._plan_acc = np.zeros(3)
+        self._plan_t = 0.0
+        self._still_since: float | None = None
+        self._released_at: dict[str, float] = {}
+        self._arm_start: dict[str, np.ndarray] = {}
+        self._hands = [h.name for h in robot.spec.hands]
+        self._elbow = {h.name: robot.joint_index(e) for h, e in zip(robot.spec.hands, robot.spec.elbows, strict=True)}
+        self._arm_joints = {h: self._arm_indices(h) for h in self._hands}
+        self._last_force = np.array([0.0, 0.0, robot.mass * dcm.GRAVITY])
+        self.cam_reference = CamReference(
+            CamReferenceConfig(self.x_cor, self.x_off, self.x_th, self.config.cam_kd, self.config.cam_kp)
+        )
+        all_arms = np.concatenate([self._arm_joints[h] for h in self._hands])
+        self.cam_optimizer = CamOptimizer(
+            self._base_rotation0, self.q0[7:], all_arms, robot.position_lower, robot.position_upper, self.config.cam
+        )
+        self._adopted: set[str] = set()
+        self._last_optimized: WbcReference | None = None
+
+    def _arm_indices(self, hand: str) -> np.ndarray:
+        side = "left" if "left" in hand else "right"
+        return np.array([self.robot.joint_index(j) for j in self.robot.spec.joint_groups["arms"] if side in j], int)
+
+    # -- per tick ----------------------------------------------------------------------------------------
+    def command(self, terms: ModelTerms, t: float) -> WbcResult:
+        cfg = self.config
+        est = self.observer.update(self._last_force, terms.com, terms.com_velocity)
+        xi = dcm.dcm(est.position, est.velocity, self.b)
+        v = dcm.vrp(est.position, est.acceleration, self.b)
+        cut_x = float(dcm.cutoff_dcm(v[0], 0.0, self.alpha))
+
+        if self.phase is Phase.BALANCE and t >= cfg.push_start - 1e-12:
+            self.phase = Phase.PUSH
+            self.events["push_start"] = t
+        if self.phase is Phase.PUSH:
+            for hand in self._hands:
+                if hand in self.wbc.contacts and hand not in self._released_at:
+                    q_elbow = terms.q[7 + self._elbow[hand]]
+                    if abs(q_elbow - self.robot.spec.elbow_straight) < cfg.elbow_threshold:
+                        self._release(hand, t, terms, "singularity")
+            if dcm.switch_condition(float(xi[0]), float(v[0]), 0.0, self.alpha):  # (17)
+                self._start_rising(t, xi, v, terms)
+        if self.phase is Phase.RISING:
+            self._check_settled(t, est.velocity, xi)
+
+        reference, dcm_ref, vrp_ref = self._reference(t, est, terms)
+        rising = self.phase in (Phase.RISING, Phase.STANDING)
+        l_ref, tau_ref = self.cam_reference.update(rising, float(xi[0]), float(self._last_force[2]), self.dt)
+        solution = None
+        if cfg.use_cam and self.phase is not Phase.STANDING:
+            reference, solution = self._optimize_cam(t, terms, reference, l_ref)
+            self._last_optimized = reference
+        elif cfg.use_cam and self._last_optimized is not None:
+            reference = self._return_to_posture(t, reference)
+        result = self.wbc.command(terms, reference, t)
+        self._last_force = result.qp.com_wrench[:3]
+        self.ticks.append(
+            StandUpTick(
+                t,
+                self.phase,
+                est.position,
+                est.velocity,
+                est.acceleration,
+                xi,
+                v,
+                cut_x,
+                reference,
+                dcm_ref,
+                vrp_ref,
+                l_ref,
+                tau_ref,
+                self.cam_reference.regime,
+                solution,
+                result,
+            )
+        )
+        return result
+
+    def _return_to_posture(self, t: float, planned: WbcReference) -> WbcReference:
+        """Standing: the standing-up motion is over, and the waist and arms go from where the optimizer left
+        them to the planned upright posture in ``posture_time`` (the optimizer keeps the CAM at zero, which
+        would leave the waist pitched by the push for good)."""
+        last = self._last_optimized
+        assert last is not None and self.events["settled"] is not None
+        s, ds, _ = quintic(t, self.events["settled"], self.config.posture_time)
+        err = pin.log3(last.base_rotation.T @ planned.base_rotation)
+        rotation = last.base_rotation @ pin.exp3(s * err)
+        joints = last.joint_positions + s * (planned.joint_positions - last.joint_positions)
+        joint_vel = ds * (planned.joint_positions - last.joint_positions)
+        return WbcReference(
+            planned.com,
+            planned.com_velocity,
+            planned.com_acceleration,
+            rotation,
+            ds * (last.base_rotation @ err),
+            np.zeros(3),
+            joints,
+            joint_vel,
+            np.zeros_like(joints),
+        )
+
+    def _optimize_cam(
+        self, t: float, terms: ModelTerms, planned: WbcReference, l_ref: np.ndarray
+    ) -> tuple[WbcReference, CamSolution]:
+        """II-C: the waist (from the start) and the arms whose hands have let go (after) induce l_c^ref; the
+        optimized trajectory replaces the planned one in the command. The optimizer gives positions and rates;
+        their acceleration feedforward is left at zero (differencing the QP's rates turns every change of
+        regime of the CAM reference into a torque spike), so the WBC follows them by its impedance."""
+        active = self.wbc.active_contact_names(t)
+        free = self.wbc.free_joints(active)
+        adjusted = []
+        for hand in self._hands:
+            if hand not in active:
+                if hand not in self._adopted:  # the double-support problem starts where the arm is
+                    self.cam_optimizer.adopt_arms(terms.q[7:], self._arm_joints[hand])
+                    self._adopted.add(hand)
+                adjusted.extend(self._arm_joints[hand].tolist())
+        adjusted_arr = np.array(adjusted, dtype=int)
+        sol = self.cam_optimizer.solve(
+            terms,
+            list(active),
+            free,
+            adjusted_arr,
+            l_ref,
+            planned.com_velocity,
+            planned.base_rotation,
+            planned.base_angular_velocity,
+            planned.joint_positions,
+            planned.joint_velocities,
+            self.dt,
+        )
+        joints, joint_vel, joint_acc = (
+            planned.joint_positions.copy(),
+            planned.joint_velocities.copy(),
+            planned.joint_accelerations.copy(),
+        )
+        arms = self.cam_optimizer.arm_joints
+        mask = np.isin(arms, adjusted_arr)
+        joints[arms[mask]] = sol.arm_positions[mask]
+        joint_vel[arms[mask]] = sol.arm_velocities[mask]
+        joint_acc[arms[mask]] = 0.0
+        reference = WbcReference(
+            planned.com,
+            planned.com_velocity,
+            planned.com_acceleration,
+            sol.base_rotation,
+            sol.base_angular_velocity,
+            np.zeros(3),
+            joints,
+            joint_vel,
+            joint_acc,
+        )
+        return reference, sol
+
+    def _release(self, hand: str, t: float, terms: ModelTerms, cause: str) -> None:
+        self.wbc.release(hand, t, self.config.hand_release_time)
+        self._released_at[hand] = t
+        self._arm_start[hand] = terms.q[7:][self._arm_joints[hand]].copy()
+        side = "left" if "left" in hand else "right"
+        self.events[f"hand_detach_{side}"] = t
+        self.detach_cause[hand] = cause
+
+    def _start_rising(self, t: float, xi: np.ndarray, v: np.ndarray, terms: ModelTerms) -> None:
+        self.phase = Phase.RISING
+        self.events["switch"] = t
+        self._switch_time = t
+        z_f = min(dcm.final_height(float(xi[2]), float(v[2]), self.alpha), self.max_height)  # (18), capped
+        self.final_height = z_f
+        final = (0.0, 0.0, z_f)  # v_f^x = v_f^y = 0 (III-C)
+        self._plans = []
+        for axis in range(3):
+            v0 = (float(xi[axis]) - (1.0 - self.alpha) * final[axis]) / self.alpha  # (15) solved for v_0
+            self._plans.append(
+                dcm.LinearVrpPlan(
+                    xi0=float(xi[axis]), v0=v0, v_final=final[axis], horizon=self.config.switch_horizon, b=self.b
+                )
+            )
+        self._plan_com = np.array(terms.com, dtype=float)
+        self._plan_t = t
+        for hand in self._hands:
+            if hand in self.wbc.contacts and hand not in self._released_at:
+                self._release(hand, t, terms, "switch")
+
+    def _check_settled(self, t: float, velocity: np.ndarray, xi: np.ndarray) -> None:
+        inside = abs(xi[0]) <= self.x_cor - self.x_off and abs(xi[1]) <= self._half_width()
+        if np.linalg.norm(velocity) < self.config.settle_speed and inside:
+            if self._still_since is None:
+                self._still_since = t
+            elif t - self._still_since >= self.config.settle_time - 1e-12:
+                self.phase = Phase.STANDING
+                self.events["settled"] = t
+        else:
+            self._still_since = None
+
+    def _half_width(self) -> float:
+        """Half the width of the two feet's support polygon along y."""
+        q = self.robot.standing_configuration()
+        outer = max(
+            abs(self.robot.frame_placement(q, s.name).translation[1]) + max(abs(s.y_range[0]), s.y_range[1])
+            for s in self.robot.spec.soles
+        )
+        return outer - self.x_off
+
+    def _push_acceleration(self, t: float) -> float:
+        """(11) smoothed by (25)."""
+        c = self.config
+        s = max(t - c.push_start, 0.0)
+        return self.direction * c.push_acceleration * s / (s + c.push_smoothing)
+
+    # -- references --------------------------------------------------------------------------------------
+    def _reference(self, t: float, est, terms: ModelTerms) -> tuple[WbcReference, np.ndarray, np.ndarray]:
+        cfg = self.config
+        com = self.x0.copy()
+        vel = np.zeros(3)
+        acc = np.zeros(3)
+        if self.phase is Phase.PUSH:
+            a_x = self._push_acceleration(t)
+            self._velocity_cmd_x += a_x * self.dt
+            if abs(self._velocity_cmd_x) > abs(est.velocity[0]):  # saturation rule of IV-A
+                self._velocity_cmd_x = float(est.velocity[0])
+            com[0], vel[0], acc[0] = est.position[0], est.velocity[0], a_x  # x impedance nulled
+            com[1] = vel[1] = acc[1] = 0.0
+            com[2], vel[2], acc[2] = self._pendulum(float(est.position[0]), float(est.velocity[0]), a_x)  # (12)
+        elif self.phase in (Phase.RISING, Phase.STANDING):
+            assert self._switch_time is not None
+            if t > self._plan_t:
+                for axis, plan in enumerate(self._plans):
+                    x_next, xd, xdd = plan.com_step(
+                        float(self._plan_com[axis]), self._plan_t - self._switch_time, t - self._plan_t
+                    )
+                    self._plan_com[axis], self._plan_vel[axis], self._plan_acc[axis] = x_next, xd, xdd
+                self._plan_t = t
+            com, vel, acc = self._plan_com.copy(), self._plan_vel.copy(), self._plan_acc.copy()
+        s, ds, dds = quintic(t, cfg.push_start, cfg.posture_time)
+        rot = self._base_rotation0 @ pin.exp3(s * pin.log3(self._base_rotation0.T))
+        omega = ds * (self._base_rotation0 @ pin.log3(self._base_rotation0.T))
+        alpha_b = dds * (self._base_rotation0 @ pin.log3(self._base_rotation0.T))
+        joints = self.q0[7:] + s * (self._standing - self.q0[7:])
+        joint_vel = ds * (self._standing - self.q0[7:])
+        joint_acc = dds * (self._standing - self.q0[7:])
+        for hand, t_r in self._released_at.items():
+            idx = self._arm_joints[hand]
+            sa, dsa, ddsa = quintic(t, t_r, cfg.posture_time)
+            delta = self._standing[idx] - self._arm_start[hand]
+            joints[idx] = self._arm_start[hand] + sa * delta
+            joint_vel[idx], joint_acc[idx] = dsa * delta, ddsa * delta
+        reference = WbcReference(com, vel, acc, rot, omega, alpha_b, joints, joint_vel, joint_acc)
+        return reference, dcm.dcm(com, vel, self.b), dcm.vrp(com, acc, self.b)
+
+    def _pendulum(self, x: float, xd: float, xdd: float) -> tuple[float, float, float]:
+        """(12)-(13): the CoM on a pendulum of length l about the feet centre."""
+        length = self.pendulum_length
+        theta = math.asin(max(-1.0, min(1.0, x / length)))
+        cos, sin = math.cos(theta), math.sin(theta)
+        theta_d = xd / (length * cos)
+        theta_dd = (xdd / length + sin * theta_d**2) / cos
+        return length * cos, -length * sin * theta_d, -length * (sin * theta_dd + cos * theta_d**2)

@@ -1,0 +1,174 @@
+"""Success, fall and the figures of one standing-up run, computed from its log alone.
+
+**Fall**: a body other than the feet touches the environment (the hands may, until they detach); or the base
+tilts more than 45 degrees; or the CoM drops below half the standing CoM height; or the state has NaN/Inf.
+
+**Success**: no fall, and from a time ``settled`` <= 3.1 s to the end of the run: only the feet touch anything;
+the CoM's and the DCM's horizontal positions lie inside the support polygon of the soles shrunk by x_off; base
+roll and pitch <= 10 degrees; CoM height >= 0.85 x the standing CoM height; and at the end the CoM speed is
+<= 0.05 m/s. ``settled`` is the earliest time from which all of that holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+
+SETTLE_DEADLINE = 3.1  # s
+MAX_TILT_STANDING = 10.0  # deg
+MAX_TILT_FALL = 45.0  # deg
+
+
+@dataclass(frozen=True)
+class Events:
+    push_start: float | None
+    hand_detach_left: float | None
+    hand_detach_right: float | None
+    detach_cause: dict[str, str]
+    switch: float | None
+    settled: float | None
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """What metrics.json holds (see the README for each field)."""
+
+    success: bool
+    fall: bool
+    failure_reason: str | None
+    events: Events
+    peak_com_wrench_x: float
+    max_com_acc_x: float
+    max_com_vel_x: float
+    max_torque_ratio: float
+    final_com: list[float]
+    standing_com_height: float
+    qp_failures: int
+    sim_time: float
+    wall_time: float
+
+    def as_json(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class SupportPolygon:
+    """Axis-aligned support polygon of the two soles (world frame, m), shrunk by ``margin``."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.atleast_2d(xy)
+        return (xy[:, 0] >= self.x[0]) & (xy[:, 0] <= self.x[1]) & (xy[:, 1] >= self.y[0]) & (xy[:, 1] <= self.y[1])
+
+
+def tilt_degrees(q: np.ndarray) -> np.ndarray:
+    """Base tilt (angle between the base z axis and the vertical) per row of ``q`` (deg)."""
+    out = np.empty(len(q))
+    for i, row in enumerate(q):
+        r = pin.Quaternion(row[6], row[3], row[4], row[5]).matrix()
+        out[i] = math.degrees(math.acos(max(-1.0, min(1.0, r[2, 2]))))
+    return out
+
+
+def evaluate(
+    *,
+    t: np.ndarray,
+    q: np.ndarray,
+    com: np.ndarray,
+    com_velocity: np.ndarray,
+    dcm_xy: np.ndarray,
+    contact_bodies: tuple[str, ...],
+    feet: set[str],
+    hands: dict[str, str],
+    detach_times: dict[str, float | None],
+    support: SupportPolygon,
+    standing_com_height: float,
+    events: Events,
+    com_wrench_x: np.ndarray,
+    mass: float,
+    torque_ratio: np.ndarray,
+    qp_failures: int,
+    wall_time: float,
+) -> Metrics:
+    """The metrics of the module docstring; ``hands`` maps a hand's body to its contact name."""
+    n = len(t)
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(com).all(axis=1)
+    tilt = tilt_degrees(np.nan_to_num(q))
+    touching = [set(row.split(",")) - {""} for row in contact_bodies]
+    only_feet = np.array([bodies <= feet for bodies in touching])
+    allowed = []
+    for k, bodies in enumerate(touching):
+        ok = set(feet)
+        for body, name in hands.items():
+            detached = detach_times.get(name)
+            if detached is None or t[k] < detached + 0.3:  # a hand may still touch while it lets go
+                ok.add(body)
+        allowed.append(bodies <= ok)
+    allowed_arr = np.array(allowed)
+    reason = None
+    fall_at = None
+    checks = [
+        (~finite, "the state became NaN or Inf"),
+        (~allowed_arr, "a body other than the feet touched the environment"),
+        (tilt > MAX_TILT_FALL, "the base tilted more than 45 degrees"),
+        (com[:, 2] < 0.5 * standing_com_height, "the CoM dropped below half the standing height"),
+    ]
+    for mask, why in checks:
+        if mask.any():
+            k = int(np.argmax(mask))
+            if fall_at is None or k < fall_at:
+                fall_at, reason = k, f"{why} at t = {t[k]:.2f} s"
+                if why.startswith("a body"):
+                    extra = sorted(touching[k] - feet - set(hands))
+                    reason += f" ({', '.join(extra) or 'a hand after letting go'})"
+    fall = fall_at is not None
+    good = (
+        only_feet
+        & support.contains(com[:, :2])
+        & support.contains(dcm_xy)
+        & (tilt <= MAX_TILT_STANDING)
+        & (com[:, 2] >= 0.85 * standing_com_height)
+        & finite
+    )
+    settled = None
+    if good[-1]:
+        bad = np.flatnonzero(~good)
+        first = 0 if bad.size == 0 else int(bad[-1]) + 1
+        settled = float(t[first])
+    final_speed = float(np.linalg.norm(com_velocity[-1]))
+    success = not fall and settled is not None and settled <= SETTLE_DEADLINE and final_speed <= 0.05
+    if not success and reason is None:
+        if settled is None:
+            reason = "it did not settle inside the support polygon upright"
+        elif settled > SETTLE_DEADLINE:
+            reason = f"it settled at {settled:.2f} s, after the {SETTLE_DEADLINE} s deadline"
+        else:
+            reason = f"the CoM still moves at {final_speed:.3f} m/s at the end"
+    ev = Events(
+        events.push_start,
+        events.hand_detach_left,
+        events.hand_detach_right,
+        events.detach_cause,
+        events.switch,
+        settled,
+    )
+    return Metrics(
+        success=success,
+        fall=fall,
+        failure_reason=reason,
+        events=ev,
+        peak_com_wrench_x=float(np.max(np.abs(com_wrench_x))) if n else 0.0,
+        max_com_acc_x=float(np.max(np.abs(com_wrench_x)) / mass) if n else 0.0,
+        max_com_vel_x=float(np.max(np.abs(com_velocity[:, 0]))) if n else 0.0,
+        max_torque_ratio=float(np.max(torque_ratio)) if n else 0.0,
+        final_com=[float(x) for x in com[-1]],
+        standing_com_height=float(standing_com_height),
+        qp_failures=int(qp_failures),
+        sim_time=float(t[-1] - t[0] + (t[1] - t[0] if n > 1 else 0.0)),
+        wall_time=float(wall_time),
+    )

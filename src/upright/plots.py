@@ -1,0 +1,128 @@
+"""Plots in the manner of the paper's figures, from a run's log alone.
+
+- ``fig6_com_wrench.png``: the CoM wrench along x, commanded (w_c^cmd) and realized by the QP (w_c), whole run
+  and the first 0.5 s (paper Fig. 6).
+- ``fig7_tracking.png``: CoM, DCM and VRP on x and z, measured and commanded, with the feet's support interval
+  on x (paper Fig. 7).
+- ``fig8_cam.png``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
+- ``fig9_waist_arm.png``: waist pitch and the right arm's joints, planned, commanded and measured (paper Fig. 9).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from upright.metrics import Metrics  # noqa: E402
+
+
+def _events(ax: Any, metrics: Metrics) -> None:
+    ev = metrics.events
+    for name, when, style in (
+        ("push", ev.push_start, ":"),
+        ("switch", ev.switch, "--"),
+        ("detach L", ev.hand_detach_left, "-."),
+        ("settled", ev.settled, ":"),
+    ):
+        if when is not None:
+            ax.axvline(when, color="0.4", ls=style, lw=0.8)
+            ax.text(when, 1.0, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
+
+
+def _pitch(rotations: np.ndarray) -> np.ndarray:
+    return np.array([pin.rpy.matrixToRpy(r)[1] for r in rotations])
+
+
+def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, out: Path) -> list[Path]:
+    t = log["t"]
+    written = []
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    for ax, mask in zip(axes, (np.ones_like(t, bool), t <= 0.5), strict=True):
+        ax.plot(t[mask], log["com_wrench_cmd"][mask, 0], color="tab:blue", label=r"$w_c^{cmd,x}$ (commanded)")
+        ax.plot(t[mask], log["com_wrench"][mask, 0], color="tab:red", label=r"$w_c^x$ (QP)")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("CoM force x (N)")
+        ax.grid(alpha=0.3)
+        _events(ax, metrics)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("CoM wrench along x (cf. paper Fig. 6)")
+    axes[1].set_title("first 0.5 s")
+    fig.tight_layout()
+    written.append(out / "fig6_com_wrench.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for ax, axis, label in ((axes[0], 0, "x"), (axes[1], 2, "z")):
+        ax.plot(t, log["com"][:, axis], color="tab:blue", label="CoM")
+        ax.plot(t, log["com_ref"][:, axis], color="tab:blue", ls="--", lw=1)
+        ax.plot(t, log["dcm"][:, axis], color="tab:green", label="DCM")
+        ax.plot(t, log["dcm_ref"][:, axis], color="tab:green", ls="--", lw=1)
+        ax.plot(t, log["vrp"][:, axis], color="tab:red", label="VRP", lw=0.9)
+        ax.plot(t, log["vrp_ref"][:, axis], color="tab:red", ls="--", lw=1)
+        ax.set_ylabel(f"{label} (m)")
+        ax.grid(alpha=0.3)
+        _events(ax, metrics)
+    axes[0].axhspan(-controller.x_cor, controller.x_cor, color="gold", alpha=0.15, label="feet (±x_cor)")
+    axes[0].plot(t, log["dcm_cutoff_x"], color="0.5", lw=0.8, label=r"$\xi_{cutoff}^x$")
+    axes[0].legend(fontsize=8, ncol=3)
+    axes[0].set_title("CoM, DCM and VRP: solid measured, dashed commanded (cf. paper Fig. 7)")
+    axes[1].set_xlabel("t (s)")
+    fig.tight_layout()
+    written.append(out / "fig7_tracking.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    axes[0].plot(t, log["cam_ref"][:, 1], color="tab:red", label=r"$l_{c,y}^{ref}$")
+    axes[0].plot(t, log["cam_optimized"][:, 1], color="tab:blue", ls="--", label="induced by the optimizer")
+    axes[0].plot(t, log["cam"][:, 1], color="0.4", lw=0.8, label="measured")
+    axes[0].set_ylabel(r"$l_{c,y}$ (kg m²/s)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("Centroidal angular momentum (cf. paper Fig. 8)")
+    axes[1].plot(t, log["tau_y_ref"], color="tab:purple")
+    axes[1].set_ylabel(r"$\tau_y^{ref}$ (N m)")
+    axes[1].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        _events(ax, metrics)
+    fig.tight_layout()
+    written.append(out / "fig8_cam.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    robot = controller.robot
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    measured_pitch = np.array(
+        [pin.rpy.matrixToRpy(pin.Quaternion(r[6], r[3], r[4], r[5]).matrix())[1] for r in log["q"]]
+    )
+    axes[0, 0].plot(t, np.degrees(_pitch(log["base_rotation_cmd"])), color="tab:red", label="commanded (CAM)")
+    axes[0, 0].plot(t, np.degrees(measured_pitch), color="tab:blue", label="measured")
+    axes[0, 0].set_ylabel("waist pitch (deg)")
+    axes[0, 0].legend(fontsize=8)
+    for ax, joint in zip(axes.flat[1:], ("arm_right_1_joint", "arm_right_2_joint", "arm_right_4_joint"), strict=True):
+        if joint not in robot.joint_names:
+            continue
+        i = robot.joint_index(joint)
+        ax.plot(t, np.degrees(log["joint_cmd"][:, i]), color="tab:red", label="commanded")
+        ax.plot(t, np.degrees(log["q"][:, 7 + i]), color="tab:blue", label="measured")
+        ax.set_ylabel(f"{joint} (deg)")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        _events(ax, metrics)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle("Waist and right-arm motion (cf. paper Fig. 9)")
+    fig.tight_layout()
+    written.append(out / "fig9_waist_arm.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+    return written

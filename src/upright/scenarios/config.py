@@ -1,0 +1,244 @@
+"""Typed scenario configuration, loaded from TOML with every key checked.
+
+A scenario file has the sections of `Scenario`; a key that is not a field, a value of the wrong type or out of
+range raises `ScenarioError` naming the dotted key. ``--set a.b=value`` overrides any key, the value parsed as
+TOML (``--set 'disturbance.push_force=[-100, 0, 0]'``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from upright.errors import UprightError
+
+
+class ScenarioError(UprightError):
+    """A scenario name, file, key or value is wrong."""
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """``name``: robot registry name; ``sim_mass_scale``: factor on the simulated masses only (the controller
+    keeps the nominal model)."""
+
+    name: str = "talos"
+    sim_mass_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class SceneSection:
+    """Scene geometry (m) and friction. ``kind``: floor, wall or chair."""
+
+    kind: str = "wall"
+    wall_distance: float = 0.7
+    wall_height: float = 2.0
+    seat_height: float = 0.45
+    seat_front: float = -0.1
+    floor_friction: float = 0.8
+    hand_friction: float = 0.6
+    seat_friction: float = 0.6
+
+
+@dataclass(frozen=True)
+class InitialSection:
+    """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are at
+    ``hand_height``, ``hand_spacing`` apart along y, on the wall."""
+
+    com_x: float = 0.2
+    hand_height: float = 1.1
+    hand_spacing: float = 0.6
+
+
+@dataclass(frozen=True)
+class ContactSection:
+    """Contact limits (N) of the controller's QP."""
+
+    hand_max_normal_force: float = 1000.0
+    hand_min_normal_force: float = 5.0
+    foot_min_normal_force: float = 10.0
+
+
+@dataclass(frozen=True)
+class StrategySection:
+    """The strategy's parameters (see `upright.control.standup.StandUpConfig`)."""
+
+    push_start: float = 0.1
+    push_acceleration: float = 5.0
+    push_smoothing: float = 0.05
+    switch_horizon: float = 0.15
+    elbow_threshold_deg: float = 40.0
+    hand_release_time: float = 0.05
+    use_cam: bool = True
+
+
+@dataclass(frozen=True)
+class DisturbanceSection:
+    """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
+
+    push_time: float = 1.0
+    push_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_duration: float = 0.0
+
+
+@dataclass(frozen=True)
+class RunSection:
+    """``duration`` of the run (s) and the noise ``seed``."""
+
+    duration: float = 5.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One standing-up scenario."""
+
+    name: str = "custom"
+    description: str = ""
+    robot: RobotSection = field(default_factory=RobotSection)
+    scene: SceneSection = field(default_factory=SceneSection)
+    initial: InitialSection = field(default_factory=InitialSection)
+    contact: ContactSection = field(default_factory=ContactSection)
+    strategy: StrategySection = field(default_factory=StrategySection)
+    disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
+    run: RunSection = field(default_factory=RunSection)
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("robot.sim_mass_scale", self.robot.sim_mass_scale > 0),
+            ("scene.kind", self.scene.kind in ("wall", "chair", "floor")),
+            ("scene.wall_distance", self.scene.wall_distance > 0),
+            ("scene.seat_height", self.scene.seat_height > 0),
+            ("scene.floor_friction", self.scene.floor_friction > 0),
+            ("scene.hand_friction", self.scene.hand_friction > 0),
+            ("initial.hand_height", self.initial.hand_height > 0),
+            ("initial.hand_spacing", self.initial.hand_spacing > 0),
+            ("contact.hand_max_normal_force", self.contact.hand_max_normal_force > 0),
+            (
+                "contact.hand_min_normal_force",
+                0 <= self.contact.hand_min_normal_force <= self.contact.hand_max_normal_force,
+            ),
+            ("contact.foot_min_normal_force", self.contact.foot_min_normal_force >= 0),
+            ("strategy.push_start", self.strategy.push_start >= 0),
+            ("strategy.push_acceleration", self.strategy.push_acceleration > 0),
+            ("strategy.push_smoothing", self.strategy.push_smoothing > 0),
+            ("strategy.switch_horizon", self.strategy.switch_horizon > 0),
+            ("strategy.elbow_threshold_deg", 0 <= self.strategy.elbow_threshold_deg < 180),
+            ("strategy.hand_release_time", self.strategy.hand_release_time >= 0),
+            ("disturbance.push_duration", self.disturbance.push_duration >= 0),
+            ("disturbance.push_time", self.disturbance.push_time >= 0),
+            ("run.duration", 0 < self.run.duration <= 60),
+            ("run.seed", self.run.seed >= 0),
+        ]
+        for key, ok in checks:
+            if not ok:
+                raise ScenarioError(f"{self.name}: {key} is out of range")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{key} must be a table")
+        return _build(tp, value, key)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ScenarioError(f"{key} must be a list of {len(args)} numbers, got {value!r}")
+        return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin in (types.UnionType, typing.Union):
+        raise ScenarioError(f"{key}: unsupported type")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"{key} must be a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{key} must be an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{key} must be true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{key} must be a string, got {value!r}")
+        return value
+    raise ScenarioError(f"{key}: unsupported type {_type_name(tp)}")
+
+
+def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        dotted = f"{prefix}.{key}" if prefix else key
+        if key not in names:
+            known = ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in names))
+            raise ScenarioError(f"unknown key {dotted!r} (known: {known})")
+        kwargs[key] = _convert(value, hints[key], dotted)
+    return cls(**kwargs)
+
+
+def scenario_from_dict(data: dict[str, Any]) -> Scenario:
+    """A `Scenario` from parsed TOML, every key checked."""
+    scenario: Scenario = _build(Scenario, data, "")
+    return scenario
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b=value`` -> (["a", "b"], value parsed as TOML)."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    path = key.strip().split(".")
+    if not all(path):
+        raise ScenarioError(f"--set {text!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raw = raw.strip()
+        if not raw:
+            raise ScenarioError(f"--set {text!r}: no value") from None
+        value = raw  # a bare word is a string (e.g. --set scene.kind=chair)
+    return path, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """A copy of ``data`` with each ``KEY=VALUE`` applied (the key must exist in `Scenario`)."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for text in overrides:
+        path, value = parse_override(text)
+        node: Any = Scenario
+        for part in path[:-1]:
+            hints = typing.get_type_hints(node) if dataclasses.is_dataclass(node) else {}
+            if part not in hints or not dataclasses.is_dataclass(hints[part]):
+                raise ScenarioError(f"unknown key {'.'.join(path)!r}")
+            node = hints[part]
+        if not dataclasses.is_dataclass(node) or path[-1] not in typing.get_type_hints(node):
+            raise ScenarioError(f"unknown key {'.'.join(path)!r}")
+        target = out
+        for part in path[:-1]:
+            target = target.setdefault(part, {})
+        target[path[-1]] = value
+    return out
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None

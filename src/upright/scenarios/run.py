@@ -1,0 +1,194 @@
+"""Run a scenario: build it, simulate, and write metrics.json, log.npz, the plots and the video."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from upright.control.standup import PHASE_CODES, StandUp
+from upright.control.wrench_qp import QpStatus
+from upright.metrics import Events, Metrics, SupportPolygon, evaluate
+from upright.run import simulate
+from upright.scenarios.build import Built, build
+from upright.scenarios.config import Scenario
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    metrics: Metrics
+    log: dict[str, np.ndarray]
+    written: list[Path]
+
+
+def support_polygon(built: Built, margin: float) -> SupportPolygon:
+    robot = built.robot
+    q = robot.standing_configuration()
+    xs, ys = [], []
+    for sole in robot.spec.soles:
+        p = robot.frame_placement(q, sole.name).translation
+        xs += [p[0] + sole.x_range[0], p[0] + sole.x_range[1]]
+        ys += [p[1] + sole.y_range[0], p[1] + sole.y_range[1]]
+    return SupportPolygon((min(xs) + margin, max(xs) - margin), (min(ys) + margin, max(ys) - margin))
+
+
+def _log_arrays(
+    built: Built,
+    controller: StandUp,
+    run_t: np.ndarray,
+    run_q: np.ndarray,
+    run_v: np.ndarray,
+    run_tau: np.ndarray,
+    run_com: np.ndarray,
+) -> dict[str, np.ndarray]:
+    ticks = controller.ticks
+    robot = built.robot
+    com_vel = np.empty((len(ticks), 3))
+    cam = np.empty((len(ticks), 3))
+    for k, (q, v) in enumerate(zip(run_q, run_v, strict=True)):
+        terms = robot.update(q, v)
+        com_vel[k], cam[k] = terms.com_velocity, terms.centroidal_momentum[3:]
+    b = controller.b
+    log = {
+        "t": run_t,
+        "phase": np.array([PHASE_CODES[tk.phase] for tk in ticks]),
+        "q": run_q,
+        "v": run_v,
+        "tau": run_tau,
+        "com": run_com,
+        "com_velocity": com_vel,
+        "com_ref": np.array([tk.reference.com for tk in ticks]),
+        "dcm": run_com + b * com_vel,
+        "dcm_estimate": np.array([tk.dcm for tk in ticks]),
+        "dcm_ref": np.array([tk.dcm_reference for tk in ticks]),
+        "vrp": np.array([tk.vrp for tk in ticks]),
+        "vrp_ref": np.array([tk.vrp_reference for tk in ticks]),
+        "dcm_cutoff_x": np.array([tk.dcm_cutoff_x for tk in ticks]),
+        "com_wrench_cmd": np.array([tk.wbc.desired_wrench for tk in ticks]),
+        "com_wrench": np.array([tk.wbc.qp.com_wrench for tk in ticks]),
+        "cam": cam,
+        "cam_ref": np.array([tk.cam_ref for tk in ticks]),
+        "cam_optimized": np.array([tk.cam.cam if tk.cam is not None else np.zeros(3) for tk in ticks]),
+        "tau_y_ref": np.array([tk.tau_ref[1] for tk in ticks]),
+        "base_rotation_cmd": np.array([tk.reference.base_rotation for tk in ticks]),
+        "joint_cmd": np.array([tk.reference.joint_positions for tk in ticks]),
+        "torque_ratio": np.array([tk.wbc.torque_ratio for tk in ticks]),
+        "qp_status": np.array([tk.wbc.qp.status.value for tk in ticks]),
+    }
+    for name in robot.contact_specs:
+        size = 6 if name.endswith("foot") else 3
+        log[f"contact_wrench_{name}"] = np.array([tk.wbc.qp.wrenches.get(name, np.zeros(size)) for tk in ticks])
+    return log
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path,
+    *,
+    video: bool = True,
+    plots: bool = True,
+    progress: Callable[[float, float], None] | None = None,
+) -> ScenarioResult:
+    """Run ``scenario``, write its outputs to ``out``, return its metrics."""
+    built = build(scenario)
+    controller = built.controller
+    out.mkdir(parents=True, exist_ok=True)
+    recorder = None
+    if video:
+        from upright.video import VideoRecorder
+
+        recorder = VideoRecorder(built.sim, out / "video.mp4")
+    duration = scenario.run.duration
+    frames: list[np.ndarray] = []
+
+    tick = 0
+
+    def on_tick() -> None:
+        nonlocal tick
+        if recorder is not None:
+            before = recorder.frames
+            recorder.capture()
+            if recorder.frames != before and recorder.last_frame is not None and (before % 15 == 0):
+                frames.append(recorder.last_frame)
+        if progress is not None and tick % 100 == 0:
+            progress(built.sim.t, duration)
+        tick += 1
+
+    start = time.perf_counter()
+    run = simulate(built.sim, built.robot, controller, duration, on_tick=on_tick)
+    wall_time = time.perf_counter() - start
+    log = _log_arrays(built, controller, run.t, run.q, run.v, run.tau, run.com)
+    robot = built.robot
+    sim = built.sim
+    feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
+    hands = {sim.body_of_contact(h.name): h.name for h in robot.spec.hands}
+    detach = {"left_hand": controller.events["hand_detach_left"], "right_hand": controller.events["hand_detach_right"]}
+    ev = controller.events
+    events = Events(
+        ev["push_start"],
+        ev["hand_detach_left"],
+        ev["hand_detach_right"],
+        dict(controller.detach_cause),
+        ev["switch"],
+        ev["settled"],
+    )
+    standing_height = float(robot.com(robot.standing_configuration())[2])
+    metrics = evaluate(
+        t=run.t,
+        q=run.q,
+        com=run.com,
+        com_velocity=log["com_velocity"],
+        dcm_xy=log["dcm"][:, :2],
+        contact_bodies=run.contact_bodies,
+        feet=feet,
+        hands=hands,
+        detach_times=detach,
+        support=support_polygon(built, controller.x_off),
+        standing_com_height=standing_height,
+        events=events,
+        com_wrench_x=log["com_wrench"][:, 0],
+        mass=robot.mass,
+        torque_ratio=np.abs(run.tau) / robot.effort_limit,
+        qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
+        wall_time=wall_time,
+    )
+    written = [out / "metrics.json", out / "log.npz"]
+    (out / "metrics.json").write_text(json.dumps(metrics.as_json(), indent=2) + "\n")
+    np.savez_compressed(out / "log.npz", **log)  # type: ignore[arg-type]
+    if recorder is not None:
+        recorder.close()
+        written.append(out / "video.mp4")
+        if frames:
+            from upright.video import save_png
+
+            strip = np.concatenate([f[::2, ::2] for f in frames[:: max(1, len(frames) // 6)][:6]], axis=1)
+            save_png(strip, out / "frames.png")
+            written.append(out / "frames.png")
+    if plots:
+        from upright.plots import write_plots
+
+        written += write_plots(log, metrics, controller, out)
+    return ScenarioResult(metrics, log, written)
+
+
+def print_progress(t: float, duration: float) -> None:
+    """A progress bar on a terminal; nothing when stderr is not one (logs, CI)."""
+    if not sys.stderr.isatty():
+        return
+    width = 30
+    done = int(width * min(t / duration, 1.0))
+    sys.stderr.write(f"\r  [{'#' * done}{'.' * (width - done)}] {t:4.1f} / {duration:.1f} s")
+    if t >= duration - 0.1 - 1e-9:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def base_pitch(q: np.ndarray) -> np.ndarray:
+    """Base pitch angle (rad) per row of q."""
+    return np.array([pin.rpy.matrixToRpy(pin.Quaternion(r[6], r[3], r[4], r[5]).matrix())[1] for r in q])

@@ -1,0 +1,108 @@
+"""The CAM reference law (19)-(21) and the whole-body motion optimizer (8)-(10)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from upright.control.balance import foot_contacts
+from upright.control.cam import CamOptimizer, CamReference, CamReferenceConfig
+from upright.control.contacts import ContactConfig
+from upright.control.wbc import PassivityWbc
+from upright.model import RobotModel
+
+CFG = CamReferenceConfig(x_cor=0.1, x_off=0.025, x_th=0.0625)
+
+
+def test_reference_visits_its_three_regimes_in_order_and_decays() -> None:
+    ref = CamReference(CFG)
+    dt, weight = 1e-3, 900.0
+    cam_l, tau = ref.update(False, 0.2, weight, dt)
+    assert ref.regime == "push" and not cam_l.any() and not tau.any()  # (19)
+    regimes, taus, ls = [], [], []
+    for k in range(3000):
+        t = k * dt
+        xi = 0.15 * np.exp(-3.0 * t)  # the DCM comes back inside the support polygon
+        cam_l, tau = ref.update(True, xi, weight, dt)
+        regimes.append(ref.regime)
+        taus.append(tau[1])
+        ls.append(cam_l[1])
+        if ref.regime == "outside":
+            assert tau[1] == pytest.approx((xi - 0.075) * weight)  # (20)
+        if ref.regime == "margin":
+            assert tau[1] == 0.0
+    order = [r for i, r in enumerate(regimes) if i == 0 or regimes[i - 1] != r]
+    assert order == ["outside", "margin", "inside"]
+    assert max(ls) > 0.1  # CAM was built up while the DCM was outside
+    assert abs(ls[-1]) < 1e-3 * max(ls) and abs(taus[-1]) < 1e-2  # and (21) cancelled it
+    # On the other side (chair), (20) is continuous at the boundary and pushes the other way.
+    back = CamReference(CFG)
+    _, tau_edge = back.update(True, -0.0751, weight, dt)
+    assert -0.2 < tau_edge[1] < 0.0
+
+
+@pytest.fixture(scope="module")
+def standing(talos: RobotModel):
+    q = talos.standing_configuration()
+    rng = np.random.default_rng(3)
+    v = rng.normal(0.0, 0.2, talos.nv)
+    terms = talos.update(q, v)
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, ContactConfig(0.8)):
+        wbc.add_contact(c)
+    active = ("left_foot", "right_foot")
+    return q, terms, wbc.free_joints(active), list(active)
+
+
+def _arms(talos: RobotModel) -> np.ndarray:
+    return np.array([talos.joint_index(j) for j in talos.spec.joint_groups["arms"]])
+
+
+def test_abar_maps_task_velocities_to_the_cam(talos: RobotModel, standing) -> None:
+    """Abar of (8), applied to the task velocity of a motion that keeps the feet still, gives that motion's CAM."""
+    q, terms, free, active = standing
+    opt = CamOptimizer(np.eye(3), q[7:], _arms(talos), talos.position_lower, talos.position_upper)
+    abar = opt.abar(terms, active, free)
+    rng = np.random.default_rng(4)
+    task = rng.normal(size=6 + len(free))
+    # The joint motion that realizes it: contact chains by the contacts, free joints as given.
+    kin = [terms.contacts[c] for c in active]
+    legs = np.setdiff1d(np.arange(talos.n_joints), free)
+    qdot = np.zeros(talos.n_joints)
+    qdot[free] = task[6:]
+    jl = np.vstack([k.joint_jacobian for k in kin])
+    rhs = -np.concatenate([k.adjoint @ task[:6] for k in kin]) - jl[:, free] @ task[6:]
+    qdot[legs] = np.linalg.solve(jl[:, legs], rhs)
+    x_dot = np.concatenate([task[:6], qdot])
+    for k in kin:
+        np.testing.assert_allclose(k.adjoint @ x_dot[:6] + k.joint_jacobian @ qdot, 0.0, atol=1e-9)  # feet still
+    np.testing.assert_allclose(abar @ task, terms.cam_matrix @ x_dot, atol=1e-9)
+
+
+def test_optimizer_meets_eq9_and_keeps_the_posture_when_asked_nothing(talos: RobotModel, standing) -> None:
+    q, terms, free, active = standing
+    arms = _arms(talos)
+    rot = pin.Quaternion(q[3:7]).matrix()
+    n = talos.n_joints
+    rng = np.random.default_rng(5)
+    joint_vel = np.zeros(n)
+    joint_vel[free] = rng.normal(0.0, 0.3, len(free))
+    joint_vel[arms] = 0.0  # the adjusted arms have no planned motion
+    com_vel = np.array([-0.3, 0.05, 0.1])
+    # (9) with a CAM to induce: met to solver tolerance.
+    opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper)
+    l_ref = np.array([0.2, -1.0, 0.1])
+    sol = opt.solve(terms, active, free, arms, l_ref, com_vel, rot, np.zeros(3), q[7:], joint_vel, 1e-3)
+    assert not sol.relaxed and sol.equality_residual < 1e-9
+    # l_ref equal to the CAM the unchanged DoFs induce: the adjusted DoFs stay still, the posture is unchanged.
+    abar = opt.abar(terms, active, free)
+    unchanged = [i for i in range(abar.shape[1]) if i not in [3, 4, 5, *(6 + list(free).index(j) for j in arms)]]
+    task_ref = np.concatenate([com_vel, np.zeros(3), joint_vel[free]])
+    l_u = abar[:, unchanged] @ task_ref[unchanged]
+    still = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper)
+    sol = still.solve(terms, active, free, arms, l_u, com_vel, rot, np.zeros(3), q[7:], joint_vel, 1e-3)
+    np.testing.assert_allclose(sol.base_angular_velocity, 0.0, atol=1e-9)
+    np.testing.assert_allclose(sol.arm_velocities, 0.0, atol=1e-9)
+    np.testing.assert_allclose(sol.base_rotation, rot, atol=1e-12)
+    np.testing.assert_allclose(sol.arm_positions, q[7:][arms], atol=1e-12)
