@@ -22,7 +22,7 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/upright hold wall --out runs/demo
+	$(BIN)/upright run wall --out runs/wall
 
 test: $(DEV_STAMP)
 	$(BIN)/python -m pytest

@@ -90,3 +90,27 @@ def test_bench_prints_its_figures_as_json() -> None:
     assert 0.5 * stage_sum < figures["tick_median_us"] < 2.0 * stage_sum  # the stages account for the tick
     assert figures["realtime_factor"] > 0
     _one_line_error(_upright("bench", "--ticks", "5"), "--ticks")
+
+
+def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
+    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: wall)")
+    _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
+    _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
+    _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration is out of range")
+    _one_line_error(_upright("run", "wall", "--set", "disturbance.push_force=[1, 2]"), "list of 3 numbers")
+    _one_line_error(_upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
+    _one_line_error(_upright("run", str(tmp_path / "missing.toml")), "scenario file not found")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scene\nkind = 1")
+    _one_line_error(_upright("run", str(bad)), "not valid TOML")
+    _one_line_error(
+        _upright("run", "wall", "--set", "contact.hand_max_normal_force=5", "--set", "contact.hand_min_normal_force=1"),
+        "cannot be held at rest: it exceeds the hand normal-force limit of 5 N",
+    )
+
+
+def test_list_shows_every_scenario_with_a_line() -> None:
+    result = _upright("list")
+    assert result.returncode == 0
+    lines = result.stdout.strip().splitlines()
+    assert lines and lines[0].startswith("wall ") and "IV-B1" in lines[0]

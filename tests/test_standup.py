@@ -1,0 +1,83 @@
+"""Closed loop: Talos stands up from a wall lean in MuJoCo, and the detectors tell success from failure."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from upright.scenarios import load_scenario
+from upright.scenarios.run import run_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def nominal(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("wall")
+    return run_scenario(load_scenario("wall"), out, video=False, plots=True), out
+
+
+def test_wall_lean_stands_up(nominal) -> None:
+    result, out = nominal
+    m = result.metrics
+    assert load_scenario("wall").initial.com_x >= 0.20
+    assert m.success and not m.fall, m.failure_reason
+    ev = m.events
+    assert ev.push_start is not None and ev.switch is not None and ev.settled is not None
+    # Events in the paper's order: push, hands detach (at the switch or before it), switch, settled.
+    assert ev.push_start < ev.switch < ev.settled <= 3.1
+    assert ev.hand_detach_left is not None and ev.hand_detach_left <= ev.switch
+    assert ev.hand_detach_right is not None and ev.hand_detach_right <= ev.switch
+    assert m.max_torque_ratio <= 0.76
+    assert m.qp_failures == 0
+    assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep
+    np.testing.assert_allclose(m.final_com[:2], 0.0, atol=0.02)
+    log = result.log
+    # The push accelerates the CoM toward the feet: the QP's CoM force is backward over most of the push and
+    # strongly at its peak (for a while the 75 % torque limits leave it unable to push, and the CoM coasts).
+    push = (log["phase"] == 1) & (log["t"] > 0.15)
+    fx = log["com_wrench"][push, 0]
+    assert np.mean(fx < 0.0) > 0.6 and fx.min() < -200.0
+    # (17) held at the switch tick and not before.
+    k = int(np.argmax(log["phase"] == 2))
+    xi, cut = log["dcm_estimate"][:, 0], log["dcm_cutoff_x"]
+    assert (cut[k] - xi[k]) * cut[k] > 0.0
+    assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
+    for name in ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"):
+        assert (out / name).stat().st_size > 10_000  # a drawn figure
+    written = json.loads((out / "metrics.json").read_text())
+    assert written["success"] is True and set(written["events"]) >= {"push_start", "switch", "settled", "detach_cause"}
+
+
+def test_same_scenario_and_seed_give_identical_logs(tmp_path: Path) -> None:
+    scenario = load_scenario("wall", ["run.duration=0.6"])
+    a = run_scenario(scenario, tmp_path / "a", video=False, plots=False).log
+    b = run_scenario(scenario, tmp_path / "b", video=False, plots=False).log
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_no_push_is_not_a_success(tmp_path: Path) -> None:
+    scenario = load_scenario("wall", ["strategy.push_acceleration=0.01", "run.duration=2.0"])
+    m = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
+    assert not m.success and not m.fall
+    assert m.events.switch is None and "did not settle" in (m.failure_reason or "")
+
+
+def test_a_hard_backward_shove_is_a_fall(tmp_path: Path) -> None:
+    scenario = load_scenario(
+        "wall",
+        [
+            "disturbance.push_force=[-500, 0, 0]",
+            "disturbance.push_duration=0.3",
+            "disturbance.push_time=1.0",
+            "run.duration=2.5",
+        ],
+    )
+    m = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
+    assert m.fall and not m.success
+    assert "tilted more than 45 degrees" in (m.failure_reason or "") or "touched" in (m.failure_reason or "")
