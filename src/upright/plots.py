@@ -112,7 +112,11 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
         if joint not in robot.joint_names:
             continue
         i = robot.joint_index(joint)
-        ax.plot(t, np.degrees(log["joint_cmd"][:, i]), color="tab:red", label="commanded")
+        commanded = np.degrees(log["joint_cmd"][:, i])
+        detach = metrics.events.hand_detach_right
+        # While the hand pushes, the arm is a contact chain: the WBC has no joint command for it.
+        commanded = np.where(t >= (detach if detach is not None else np.inf), commanded, np.nan)
+        ax.plot(t, commanded, color="tab:red", label="commanded (after the hand lets go)")
         ax.plot(t, np.degrees(log["q"][:, 7 + i]), color="tab:blue", label="measured")
         ax.set_ylabel(f"{joint} (deg)")
     for ax in axes.flat:
