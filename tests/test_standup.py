@@ -32,15 +32,19 @@ def test_wall_lean_stands_up(nominal) -> None:
     assert ev.hand_detach_left is not None and ev.hand_detach_left <= ev.switch
     assert ev.hand_detach_right is not None and ev.hand_detach_right <= ev.switch
     assert m.max_torque_ratio <= 0.76
+    assert m.max_foot_tilt_deg < 3.0  # the feet stay flat: no rocking onto the toes
     assert m.qp_failures == 0
     assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep
     np.testing.assert_allclose(m.final_com[:2], 0.0, atol=0.02)
     log = result.log
-    # The push accelerates the CoM toward the feet: the QP's CoM force is backward over most of the push and
-    # strongly at its peak (for a while the 75 % torque limits leave it unable to push, and the CoM coasts).
+    # The push drives the CoM toward the feet: at its peak the QP puts a hard backward force on the CoM (for
+    # much of the push from 0.27 m the 75 % torque limits of the arms allow little), and at the switch the CoM
+    # is moving back, behind where it started.
     push = (log["phase"] == 1) & (log["t"] > 0.15)
-    fx = log["com_wrench"][push, 0]
-    assert np.mean(fx < 0.0) > 0.6 and fx.min() < -200.0
+    assert log["com_wrench"][push, 0].min() < -200.0
+    k_switch = int(np.argmax(log["phase"] == 2))
+    assert log["com_velocity"][k_switch, 0] < -0.2
+    assert log["com"][k_switch, 0] < log["com"][0, 0] - 0.02
     # (17) held at the switch tick and not before.
     k = int(np.argmax(log["phase"] == 2))
     xi, cut = log["dcm_estimate"][:, 0], log["dcm_cutoff_x"]

@@ -5,7 +5,7 @@
     upright hold SCENE [--out DIR] [--no-video]  hold the standing pose with gravity compensation + joint PD
     upright bench [--ticks N] [--json]           time the controller tick on the two-hand wall lean
     upright list                                 the shipped scenarios
-    upright run SCENARIO [--out DIR] [--set KEY=VALUE]... [--no-video]   stand up, write metrics/plots/video
+    upright run SCENARIO [--out DIR] [--set KEY=VALUE]... [--no-video] [--view]   stand up, write outputs
 
 A user mistake prints one line ``upright: error: ...`` and exits with status 2; no traceback.
 """
@@ -56,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-video", action="store_true", help="do not render the video")
     run.add_argument("--no-plots", action="store_true", help="do not draw the plots")
+    run.add_argument("--view", action="store_true", help="watch the run in MuJoCo's viewer (needs a display)")
 
     bench = sub.add_parser("bench", help="time each stage of the controller tick (two-hand wall lean)")
     bench.add_argument("--ticks", type=int, default=5000, help="control ticks to time (default: 5000)")
@@ -78,7 +79,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.overrides)
     out: Path = args.out or Path("runs") / scenario.name
     print(f"running {scenario.name}: {scenario.description}")
-    result = run_scenario(scenario, out, video=not args.no_video, plots=not args.no_plots, progress=print_progress)
+    result = run_scenario(
+        scenario, out, video=not args.no_video, plots=not args.no_plots, view=args.view, progress=print_progress
+    )
     m = result.metrics
     ev = m.events
     causes = ", ".join(f"{k}: {v}" for k, v in sorted(ev.detach_cause.items())) or "-"
@@ -92,7 +95,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("hands detach (L / R)", f"{fmt(ev.hand_detach_left)} / {fmt(ev.hand_detach_right)}  ({causes})"),
         ("switch", fmt(ev.switch)),
         ("settled", fmt(ev.settled)),
-        ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.peak_com_wrench_x / (9.81 * 90.27):.2f} m g)"),
+        ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.max_com_acc_x / 9.81:.2f} m g)"),
         ("max CoM acceleration x", f"{m.max_com_acc_x:.2f} m/s^2"),
         ("max CoM speed x", f"{m.max_com_vel_x:.3f} m/s"),
         ("max |tau| / limit", f"{m.max_torque_ratio:.3f}"),

@@ -44,6 +44,7 @@ class Metrics:
     max_com_acc_x: float
     max_com_vel_x: float
     max_torque_ratio: float
+    max_foot_tilt_deg: float
     final_com: list[float]
     standing_com_height: float
     qp_failures: int
@@ -92,6 +93,7 @@ def evaluate(
     com_wrench_x: np.ndarray,
     mass: float,
     torque_ratio: np.ndarray,
+    foot_tilt_deg: np.ndarray,
     qp_failures: int,
     wall_time: float,
 ) -> Metrics:
@@ -166,6 +168,7 @@ def evaluate(
         max_com_acc_x=float(np.max(np.abs(com_wrench_x)) / mass) if n else 0.0,
         max_com_vel_x=float(np.max(np.abs(com_velocity[:, 0]))) if n else 0.0,
         max_torque_ratio=float(np.max(torque_ratio)) if n else 0.0,
+        max_foot_tilt_deg=float(np.max(foot_tilt_deg)) if n else 0.0,
         final_com=[float(x) for x in com[-1]],
         standing_com_height=float(standing_com_height),
         qp_failures=int(qp_failures),

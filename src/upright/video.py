@@ -32,8 +32,8 @@ class CameraConfig:
     left), slightly from the front, so that the sagittal motion shows.
     """
 
-    lookat: tuple[float, float, float] = (0.2, 0.0, 0.7)
-    distance: float = 3.4
+    lookat: tuple[float, float, float] = (0.3, 0.0, 0.75)
+    distance: float = 2.6
     azimuth: float = 105.0
     elevation: float = -10.0
 

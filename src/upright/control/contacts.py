@@ -44,12 +44,15 @@ class ContactConfig:
         max_normal_force: largest normal force (N); the paper uses 1000 N for hands in simulation, 50 N on
             hardware.
         torsion_coefficient: mu_t (m), the largest |torsional moment| per newton of normal force (surfaces only).
+        cop_margin: the centre of pressure is kept this far (m) inside the sole's edges (surfaces only). With the
+            CoP planned on the very edge, any tracking error tips the foot onto it.
     """
 
     friction: float
     min_normal_force: float = 10.0
     max_normal_force: float = 1e4
     torsion_coefficient: float = 0.02
+    cop_margin: float = 0.0
 
     def __post_init__(self) -> None:
         if self.friction <= 0.0:
@@ -59,8 +62,8 @@ class ContactConfig:
                 f"contact normal force limits must satisfy 0 <= min ({self.min_normal_force}) "
                 f"<= max ({self.max_normal_force})"
             )
-        if self.torsion_coefficient < 0.0:
-            raise ContactError("contact torsion_coefficient must be >= 0")
+        if self.torsion_coefficient < 0.0 or self.cop_margin < 0.0:
+            raise ContactError("contact torsion_coefficient and cop_margin must be >= 0")
 
 
 def _tangents(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +131,10 @@ class SurfaceContact(Contact):
         super().__init__(name, config)
         self.sole = sole
         mu = config.friction / math.sqrt(2.0)
-        (x0, x1), (y0, y1) = sole.x_range, sole.y_range
+        m = config.cop_margin
+        (x0, x1), (y0, y1) = (sole.x_range[0] + m, sole.x_range[1] - m), (sole.y_range[0] + m, sole.y_range[1] - m)
+        if x0 >= x1 or y0 >= y1:
+            raise ContactError(f"contact {name!r}: cop_margin {m} m leaves no sole")
         mt = config.torsion_coefficient
         # Rows on the local wrench (fx, fy, fz, mx, my, mz), sole frame; bounds come per tick.
         self._local = np.array(

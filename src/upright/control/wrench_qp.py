@@ -176,7 +176,6 @@ class WrenchDistribution:
         build_time = time.perf_counter() - build_start
         start = time.perf_counter()
         x, exitflag, iterations, lam = self._daqp(key, hess, grad, a, bu, bl)
-        a, bu, bl = a.copy(), bu.copy(), bl.copy()  # for the residuals below, before the buffers are reused
         elapsed = time.perf_counter() - start
         if exitflag == 1 and x is not None and math.isfinite(float(x @ x)):
             status = QpStatus.OPTIMAL
@@ -189,7 +188,7 @@ class WrenchDistribution:
             status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
             iterations, lam = 0, np.zeros(len(bu))
         ax = a @ x
-        violation = float(max(np.max(ax - bu), np.max(bl - ax))) if len(bu) else 0.0
+        violation = float(np.max(np.maximum(ax - bu, bl - ax))) if len(bu) else 0.0
         return WrenchSolution(
             status=status,
             wrenches={name: x[s].copy() for name, s in blocks.slices.items()},

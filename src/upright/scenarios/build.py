@@ -35,7 +35,11 @@ class Built:
 
 
 def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig]:
-    feet = ContactConfig(friction=s.scene.floor_friction, min_normal_force=s.contact.foot_min_normal_force)
+    feet = ContactConfig(
+        friction=s.scene.floor_friction,
+        min_normal_force=s.contact.foot_min_normal_force,
+        cop_margin=s.contact.foot_cop_margin,
+    )
     hands = ContactConfig(
         friction=s.scene.hand_friction,
         min_normal_force=s.contact.hand_min_normal_force,

@@ -58,11 +58,14 @@ class InitialSection:
 
 @dataclass(frozen=True)
 class ContactSection:
-    """Contact limits (N) of the controller's QP."""
+    """Contact limits of the controller's QP: normal forces (N); ``foot_cop_margin`` (m) keeps the planned
+    centre of pressure that far inside the soles (with 0, Talos rocks onto its toes, tilting its feet by 40
+    degrees, while it pushes itself off the wall)."""
 
     hand_max_normal_force: float = 1000.0
     hand_min_normal_force: float = 5.0
     foot_min_normal_force: float = 10.0
+    foot_cop_margin: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,7 @@ class Scenario:
                 0 <= self.contact.hand_min_normal_force <= self.contact.hand_max_normal_force,
             ),
             ("contact.foot_min_normal_force", self.contact.foot_min_normal_force >= 0),
+            ("contact.foot_cop_margin", 0 <= self.contact.foot_cop_margin < 0.06),
             ("strategy.push_start", self.strategy.push_start >= 0),
             ("strategy.push_acceleration", self.strategy.push_acceleration > 0),
             ("strategy.push_smoothing", self.strategy.push_smoothing > 0),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -15,9 +17,12 @@ import pinocchio as pin
 from upright.control.standup import PHASE_CODES, StandUp
 from upright.control.wrench_qp import QpStatus
 from upright.metrics import Events, Metrics, SupportPolygon, evaluate
+from upright.model import RobotModel
 from upright.run import simulate
 from upright.scenarios.build import Built, build
-from upright.scenarios.config import Scenario
+from upright.scenarios.config import Scenario, ScenarioError
+
+STRIP_TIMES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)  # s, the moments shown in frames.png
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,13 @@ def support_polygon(built: Built, margin: float) -> SupportPolygon:
     return SupportPolygon((min(xs) + margin, max(xs) - margin), (min(ys) + margin, max(ys) - margin))
 
 
+def _largest_sole_tilt(robot: RobotModel, q: np.ndarray) -> float:
+    """The larger tilt (deg) of the two sole frames from level at ``q``."""
+    return max(
+        math.degrees(math.acos(min(1.0, robot.frame_placement(q, s.name).rotation[2, 2]))) for s in robot.spec.soles
+    )
+
+
 def _log_arrays(
     built: Built,
     controller: StandUp,
@@ -55,6 +67,7 @@ def _log_arrays(
         terms = robot.update(q, v)
         com_vel[k], cam[k] = terms.com_velocity, terms.centroidal_momentum[3:]
     b = controller.b
+    foot_tilt = np.array([_largest_sole_tilt(robot, q) for q in run_q])
     log = {
         "t": run_t,
         "phase": np.array([PHASE_CODES[tk.phase] for tk in ticks]),
@@ -80,6 +93,7 @@ def _log_arrays(
         "joint_cmd": np.array([tk.reference.joint_positions for tk in ticks]),
         "torque_ratio": np.array([tk.wbc.torque_ratio for tk in ticks]),
         "qp_status": np.array([tk.wbc.qp.status.value for tk in ticks]),
+        "foot_tilt_deg": foot_tilt,
     }
     for name in robot.contact_specs:
         size = 6 if name.endswith("foot") else 3
@@ -93,9 +107,13 @@ def run_scenario(
     *,
     video: bool = True,
     plots: bool = True,
+    view: bool = False,
     progress: Callable[[float, float], None] | None = None,
 ) -> ScenarioResult:
-    """Run ``scenario``, write its outputs to ``out``, return its metrics."""
+    """Run ``scenario``, write its outputs to ``out``, return its metrics. ``view`` opens MuJoCo's viewer
+    during the run (it needs a display)."""
+    if view and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ScenarioError("--view needs a display (DISPLAY is not set); the run's video.mp4 shows the same motion")
     built = build(scenario)
     controller = built.controller
     out.mkdir(parents=True, exist_ok=True)
@@ -106,15 +124,29 @@ def run_scenario(
         recorder = VideoRecorder(built.sim, out / "video.mp4")
     duration = scenario.run.duration
     frames: list[np.ndarray] = []
+    strip_times = [x for x in STRIP_TIMES if x < duration]
 
     tick = 0
+    viewer = None
+    if view:
+        import mujoco.viewer
+
+        viewer = mujoco.viewer.launch_passive(built.sim.model, built.sim.data)
 
     def on_tick() -> None:
         nonlocal tick
+        if viewer is not None and tick % 16 == 0:
+            viewer.sync()
         if recorder is not None:
             before = recorder.frames
             recorder.capture()
-            if recorder.frames != before and recorder.last_frame is not None and (before % 15 == 0):
+            if (
+                recorder.frames != before
+                and recorder.last_frame is not None
+                and strip_times
+                and built.sim.t >= strip_times[0] - 1e-9
+            ):
+                strip_times.pop(0)
                 frames.append(recorder.last_frame)
         if progress is not None and tick % 100 == 0:
             progress(built.sim.t, duration)
@@ -123,6 +155,8 @@ def run_scenario(
     start = time.perf_counter()
     run = simulate(built.sim, built.robot, controller, duration, on_tick=on_tick)
     wall_time = time.perf_counter() - start
+    if viewer is not None:
+        viewer.close()
     log = _log_arrays(built, controller, run.t, run.q, run.v, run.tau, run.com)
     robot = built.robot
     sim = built.sim
@@ -155,6 +189,7 @@ def run_scenario(
         com_wrench_x=log["com_wrench"][:, 0],
         mass=robot.mass,
         torque_ratio=np.abs(run.tau) / robot.effort_limit,
+        foot_tilt_deg=log["foot_tilt_deg"],
         qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
         wall_time=wall_time,
     )
@@ -167,7 +202,8 @@ def run_scenario(
         if frames:
             from upright.video import save_png
 
-            strip = np.concatenate([f[::2, ::2] for f in frames[:: max(1, len(frames) // 6)][:6]], axis=1)
+            width = frames[0].shape[1]
+            strip = np.concatenate([f[:, width // 4 : 3 * width // 4] for f in frames], axis=1)
             save_png(strip, out / "frames.png")
             written.append(out / "frames.png")
     if plots:
