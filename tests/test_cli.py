@@ -93,7 +93,7 @@ def test_bench_prints_its_figures_as_json() -> None:
 
 
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
-    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: wall)")
+    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: wall, wall-50n)")
     _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration is out of range")

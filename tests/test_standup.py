@@ -8,22 +8,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from upright.scenarios import load_scenario
+from upright.scenarios import load_scenario, scenario_names
 from upright.scenarios.run import run_scenario
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def nominal(tmp_path_factory: pytest.TempPathFactory):
-    out = tmp_path_factory.mktemp("wall")
-    return run_scenario(load_scenario("wall"), out, video=False, plots=True), out
+@pytest.fixture(scope="module", params=scenario_names())
+def nominal(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp(request.param)
+    scenario = load_scenario(request.param)
+    return run_scenario(scenario, out, video=False, plots=True), out, scenario
 
 
-def test_wall_lean_stands_up(nominal) -> None:
-    result, out = nominal
+def test_every_scenario_stands_up(nominal) -> None:
+    """Each shipped scenario succeeds with its metrics inside the bounds the README states."""
+    result, out, scenario = nominal
     m = result.metrics
-    assert load_scenario("wall").initial.com_x >= 0.20
+    assert scenario.initial.com_x >= 0.20
     assert m.success and not m.fall, m.failure_reason
     ev = m.events
     assert ev.push_start is not None and ev.switch is not None and ev.settled is not None
@@ -37,11 +39,13 @@ def test_wall_lean_stands_up(nominal) -> None:
     assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep
     np.testing.assert_allclose(m.final_com[:2], 0.0, atol=0.02)
     log = result.log
-    # The push drives the CoM toward the feet: at its peak the QP puts a hard backward force on the CoM (for
-    # much of the push from 0.27 m the 75 % torque limits of the arms allow little), and at the switch the CoM
-    # is moving back, behind where it started.
+    # The push drives the CoM toward the feet: the simulated CoM accelerates backward, and at the switch it is
+    # moving back, behind where it started. (Asserted on the physics: while the arms sit at their 75 % torque
+    # bound the QP's planned CoM wrench differs from what the contacts deliver, see the README.)
     push = (log["phase"] == 1) & (log["t"] > 0.15)
-    assert log["com_wrench"][push, 0].min() < -200.0
+    acc = np.gradient(log["com_velocity"][:, 0], log["t"])
+    assert np.convolve(acc[push], np.ones(20) / 20, mode="valid").min() < -1.0
+    assert m.max_com_acc_x_measured > 1.0
     k_switch = int(np.argmax(log["phase"] == 2))
     assert log["com_velocity"][k_switch, 0] < -0.2
     assert log["com"][k_switch, 0] < log["com"][0, 0] - 0.02

@@ -78,13 +78,18 @@ def test_torque_rows_bind_at_75_percent(talos: RobotModel) -> None:
     assert abs(sol.com_wrench[0]) < 300.0  # and so the push is less than asked
 
 
-def test_infeasible_limits_fall_back_without_nan(talos: RobotModel) -> None:
-    q = talos.standing_configuration()
-    wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, FEET):
+def _standing_wbc(robot: RobotModel):
+    """A WBC on both feet, the standing configuration at rest, and a reference that holds it."""
+    q = robot.standing_configuration()
+    wbc = PassivityWbc(robot)
+    for c in foot_contacts(robot, FEET):
         wbc.add_contact(c)
-    terms = talos.update(q, np.zeros(talos.nv))
-    reference = WbcReference.hold(terms.com, np.eye(3), q[7:])
+    terms = robot.update(q, np.zeros(robot.nv))
+    return wbc, q, terms, WbcReference.hold(terms.com, np.eye(3), q[7:])
+
+
+def test_infeasible_limits_fall_back_without_nan(talos: RobotModel) -> None:
+    wbc, q, terms, reference = _standing_wbc(talos)
     first = wbc.command(terms, reference, 0.0)
     assert first.qp.status is QpStatus.OPTIMAL
     # Torque bounds of 1 mN m cannot carry 90 kg: no distribution satisfies (22).
@@ -95,9 +100,7 @@ def test_infeasible_limits_fall_back_without_nan(talos: RobotModel) -> None:
     assert second.qp.status is QpStatus.FALLBACK_LAST
     assert np.all(np.isfinite(second.tau)) and np.all(np.abs(second.tau) <= 1e-3 + 1e-12)
     assert wbc.qp.fallbacks == 1
-    fresh = PassivityWbc(talos)
-    for c in foot_contacts(talos, FEET):
-        fresh.add_contact(c)
+    fresh = _standing_wbc(talos)[0]
     fresh.tau_limit = np.full(talos.n_joints, 1e-3)
     third = fresh.command(talos.update(q, v), reference, 0.0)
     assert third.qp.status is QpStatus.FALLBACK_ZERO
@@ -152,12 +155,7 @@ def test_closed_form_3x3_solve_matches_numpy() -> None:
 
 
 def test_a_released_contact_leaves_the_qp_and_can_come_back(talos: RobotModel) -> None:
-    q = talos.standing_configuration()
-    wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, FEET):
-        wbc.add_contact(c)
-    terms = talos.update(q, np.zeros(talos.nv))
-    reference = WbcReference.hold(terms.com, np.eye(3), q[7:])
+    wbc, q, terms, reference = _standing_wbc(talos)
     before = wbc.command(terms, reference, 0.0)
     load = before.qp.wrenches["left_foot"][2]
     wbc.release("left_foot", 0.0, duration=0.1)

@@ -96,7 +96,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("switch", fmt(ev.switch)),
         ("settled", fmt(ev.settled)),
         ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.max_com_acc_x / 9.81:.2f} m g)"),
-        ("max CoM acceleration x", f"{m.max_com_acc_x:.2f} m/s^2"),
+        (
+            "max CoM acceleration x",
+            f"{m.max_com_acc_x:.2f} m/s^2 planned (QP), {m.max_com_acc_x_measured:.2f} measured",
+        ),
         ("max CoM speed x", f"{m.max_com_vel_x:.3f} m/s"),
         ("max |tau| / limit", f"{m.max_torque_ratio:.3f}"),
         ("QP failures", str(m.qp_failures)),

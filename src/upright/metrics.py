@@ -42,6 +42,7 @@ class Metrics:
     events: Events
     peak_com_wrench_x: float
     max_com_acc_x: float
+    max_com_acc_x_measured: float
     max_com_vel_x: float
     max_torque_ratio: float
     max_foot_tilt_deg: float
@@ -65,6 +66,17 @@ class SupportPolygon:
     def contains(self, xy: np.ndarray) -> np.ndarray:
         xy = np.atleast_2d(xy)
         return (xy[:, 0] >= self.x[0]) & (xy[:, 0] <= self.x[1]) & (xy[:, 1] >= self.y[0]) & (xy[:, 1] <= self.y[1])
+
+
+def measured_peak_acceleration(t: np.ndarray, velocity: np.ndarray, window: float = 0.02) -> float:
+    """Largest |CoM acceleration| (m/s^2) of the simulated robot: the CoM velocity differentiated and averaged
+    over ``window`` seconds (the QP's wrench over the mass is what the controller planned, not what happened)."""
+    if len(t) < 3:
+        return 0.0
+    acc = np.gradient(velocity, t)
+    k = max(1, int(round(window / (t[1] - t[0]))))
+    smooth = np.convolve(acc, np.ones(k) / k, mode="valid")
+    return float(np.max(np.abs(smooth)))
 
 
 def tilt_degrees(q: np.ndarray) -> np.ndarray:
@@ -166,6 +178,7 @@ def evaluate(
         events=ev,
         peak_com_wrench_x=float(np.max(np.abs(com_wrench_x))) if n else 0.0,
         max_com_acc_x=float(np.max(np.abs(com_wrench_x)) / mass) if n else 0.0,
+        max_com_acc_x_measured=measured_peak_acceleration(t, com_velocity[:, 0]),
         max_com_vel_x=float(np.max(np.abs(com_velocity[:, 0]))) if n else 0.0,
         max_torque_ratio=float(np.max(torque_ratio)) if n else 0.0,
         max_foot_tilt_deg=float(np.max(foot_tilt_deg)) if n else 0.0,

@@ -36,6 +36,13 @@ def _events(ax: Any, metrics: Metrics) -> None:
             ax.text(when, 1.0, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
 
 
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _pitch(rotations: np.ndarray) -> np.ndarray:
     return np.array([pin.rpy.matrixToRpy(r)[1] for r in rotations])
 
@@ -55,10 +62,7 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     axes[0].legend(fontsize=8)
     axes[0].set_title("CoM wrench along x (cf. paper Fig. 6)")
     axes[1].set_title("first 0.5 s")
-    fig.tight_layout()
-    written.append(out / "fig6_com_wrench.png")
-    fig.savefig(written[-1], dpi=120)
-    plt.close(fig)
+    written.append(_save(fig, out / "fig6_com_wrench.png"))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for ax, axis, label in ((axes[0], 0, "x"), (axes[1], 2, "z")):
@@ -76,10 +80,7 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     axes[0].legend(fontsize=8, ncol=3)
     axes[0].set_title("CoM, DCM and VRP: solid measured, dashed commanded (cf. paper Fig. 7)")
     axes[1].set_xlabel("t (s)")
-    fig.tight_layout()
-    written.append(out / "fig7_tracking.png")
-    fig.savefig(written[-1], dpi=120)
-    plt.close(fig)
+    written.append(_save(fig, out / "fig7_tracking.png"))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     axes[0].plot(t, log["cam_ref"][:, 1], color="tab:red", label=r"$l_{c,y}^{ref}$")
@@ -94,10 +95,7 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     for ax in axes:
         ax.grid(alpha=0.3)
         _events(ax, metrics)
-    fig.tight_layout()
-    written.append(out / "fig8_cam.png")
-    fig.savefig(written[-1], dpi=120)
-    plt.close(fig)
+    written.append(_save(fig, out / "fig8_cam.png"))
 
     robot = controller.robot
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
@@ -125,8 +123,5 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
     fig.suptitle("Waist and right-arm motion (cf. paper Fig. 9)")
-    fig.tight_layout()
-    written.append(out / "fig9_waist_arm.png")
-    fig.savefig(written[-1], dpi=120)
-    plt.close(fig)
+    written.append(_save(fig, out / "fig9_waist_arm.png"))
     return written
