@@ -134,3 +134,12 @@ def test_update_rejects_non_finite_state(talos: RobotModel, bad: float) -> None:
         talos.update(q, v)
     with pytest.raises(SimulationError, match="sizes"):
         talos.update(q[:-1], np.zeros(talos.nv))
+
+
+def test_block_products_equal_the_full_transform(robot: RobotModel) -> None:
+    q, v = random_state(robot, np.random.default_rng(15))
+    terms = robot.update(q, v)
+    x = np.random.default_rng(16).normal(size=robot.nv)
+    np.testing.assert_allclose(terms.from_centroidal_apply(x), terms.from_centroidal @ x, atol=1e-12)
+    np.testing.assert_allclose(terms.from_centroidal_transpose_apply(x), terms.from_centroidal.T @ x, atol=1e-12)
+    np.testing.assert_allclose(terms.cam_matrix, terms.centroidal_map[3:] @ terms.from_centroidal, atol=1e-12)

@@ -77,8 +77,8 @@ class ModelTerms:
         centroidal_map: A_g (6 x nv) on ``nu``: linear momentum, then angular momentum about the CoM.
         centroidal_momentum: A_g nu (kg m/s, kg m^2/s).
         base_rotation: R_b, base orientation in the world.
-        to_centroidal: T_c (nv x nv) with ``(xdot_c, omega_b, qdot) = T_c nu``.
-        from_centroidal: T_c^{-1}.
+        centroidal_block: the first six rows of T_c^{-1} (6 x nv); its other rows are ``[0, I]``. Use
+            `from_centroidal_apply` / `from_centroidal_transpose_apply` rather than the full matrices.
         cam_matrix: A of eq. (8), 3 x nv on ``(xdot_c, omega_b, qdot)``.
         contacts: contact name -> its kinematics.
     """
@@ -93,10 +93,37 @@ class ModelTerms:
     centroidal_map: FloatArray
     centroidal_momentum: FloatArray
     base_rotation: FloatArray
-    to_centroidal: FloatArray
-    from_centroidal: FloatArray
+    centroidal_block: FloatArray
     cam_matrix: FloatArray
     contacts: dict[str, ContactKinematics]
+
+    @property
+    def to_centroidal(self) -> FloatArray:
+        """T_c (nv x nv) with ``(xdot_c, omega_b, qdot) = T_c nu``."""
+        t = np.eye(self.v.size)
+        t[:3] = self.com_jacobian
+        t[3:6, 3:6] = self.base_rotation
+        return t
+
+    @property
+    def from_centroidal(self) -> FloatArray:
+        """T_c^{-1} (nv x nv)."""
+        t = np.eye(self.v.size)
+        t[:6] = self.centroidal_block
+        return t
+
+    def from_centroidal_apply(self, x: FloatArray) -> FloatArray:
+        """T_c^{-1} x, from paper coordinates to Pinocchio's nu."""
+        out = np.array(x, dtype=float)
+        out[:6] = self.centroidal_block @ x
+        return out
+
+    def from_centroidal_transpose_apply(self, f: FloatArray) -> FloatArray:
+        """T_c^{-T} f: a generalized force on nu, expressed on the paper's coordinates."""
+        out = np.array(f, dtype=float)
+        out += self.centroidal_block.T @ f[:6]
+        out[:6] -= f[:6]
+        return out
 
 
 class RobotModel:
@@ -162,7 +189,6 @@ class RobotModel:
         self._frame_ids = {name: model.getFrameId(name) for name in self.contact_specs}
         self._contact_rows = {n: 6 if isinstance(c, SoleSpec) else 3 for n, c in self.contact_specs.items()}
         self._eye6 = np.eye(6)
-        self._eye_nv = np.eye(model.nv)
 
     # -- indices -----------------------------------------------------------------------------------------
     def joint_index(self, name: str) -> int:
@@ -236,10 +262,10 @@ class RobotModel:
         rot = data.oMi[1].rotation.copy()
         com = data.com[0].copy()
         com_jac = data.Jcom.copy()
-        to_c, from_c = self._centroidal_transforms(rot, com_jac)
+        block = self._centroidal_block(rot, com_jac)
         ag = data.Ag.copy()
         contacts = {}
-        base_to_joints = from_c[:6, 6:]
+        base_to_joints = block[:, 6:]
         for name, rows in self._contact_rows.items():
             fid = self._frame_ids[name]
             jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:rows]
@@ -268,23 +294,27 @@ class RobotModel:
             centroidal_map=ag,
             centroidal_momentum=np.array(data.hg.vector, dtype=float),
             base_rotation=rot,
-            to_centroidal=to_c,
-            from_centroidal=from_c,
-            cam_matrix=(ag[3:] @ from_c),
+            centroidal_block=block,
+            cam_matrix=self._cam_matrix(ag[3:], block),
             contacts=contacts,
         )
 
-    def _centroidal_transforms(self, rot: FloatArray, com_jac: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """T_c and its closed-form inverse (see the module docstring)."""
-        to_c = self._eye_nv.copy()
-        to_c[:3, :] = com_jac
-        to_c[3:6, 3:6] = rot
-        # Invert: omega_local = R^T omega_b; v_local = R^T (xdot_c - J_w omega_local - J_q qdot),
-        # using that J_com's linear-base block is R.
-        from_c = self._eye_nv.copy()
+    @staticmethod
+    def _centroidal_block(rot: FloatArray, com_jac: FloatArray) -> FloatArray:
+        """The first six rows of T_c^{-1}, in closed form (see the module docstring):
+        omega_local = R^T omega_b; v_local = R^T (xdot_c - J_w omega_local - J_q qdot), as J_com's linear-base
+        block is R."""
         rt = rot.T
-        from_c[:3, :3] = rt
-        from_c[3:6, 3:6] = rt
-        from_c[:3, 3:6] = -rt @ com_jac[:, 3:6] @ rt
-        from_c[:3, 6:] = -rt @ com_jac[:, 6:]
-        return to_c, from_c
+        block = np.zeros((6, com_jac.shape[1]))
+        block[:3, :3] = rt
+        block[3:6, 3:6] = rt
+        block[:3, 3:6] = -rt @ com_jac[:, 3:6] @ rt
+        block[:3, 6:] = -rt @ com_jac[:, 6:]
+        return block
+
+    @staticmethod
+    def _cam_matrix(ag_angular: FloatArray, block: FloatArray) -> FloatArray:
+        """A of (8): the angular rows of A_g times T_c^{-1}."""
+        out = ag_angular[:, :6] @ block
+        out[:, 6:] += ag_angular[:, 6:]
+        return out

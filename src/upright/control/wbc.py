@@ -260,7 +260,7 @@ class PassivityWbc:
         nu_cmd, nudot_cmd = self._commanded_motion(terms, reference, kin, free)
         # (6), (7): feedforward from one RNEA pass, mapped by T_c^{-T}.
         generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
-        mapped = terms.from_centroidal.T @ generalized
+        mapped = terms.from_centroidal_transpose_apply(generalized)
         w_ff_minus_g, tau_ff = mapped[:6], mapped[6:]
         # (5): CoM impedance.
         cfg = self.config
@@ -342,6 +342,6 @@ class PassivityWbc:
         mat = np.vstack(rows)
         rhs = np.column_stack([np.concatenate(rhs_v), np.concatenate(rhs_a)])
         qdots = np.linalg.lstsq(mat, rhs, rcond=None)[0]
-        nu = terms.from_centroidal @ np.concatenate([vc, qdots[:, 0]])
-        nudot = terms.from_centroidal @ np.concatenate([ac, qdots[:, 1]])
+        nu = terms.from_centroidal_apply(np.concatenate([vc, qdots[:, 0]]))
+        nudot = terms.from_centroidal_apply(np.concatenate([ac, qdots[:, 1]]))
         return nu, nudot
