@@ -89,3 +89,14 @@ def test_a_hard_backward_shove_is_a_fall(tmp_path: Path) -> None:
     m = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
     assert m.fall and not m.success
     assert "tilted more than 45 degrees" in (m.failure_reason or "") or "touched" in (m.failure_reason or "")
+
+
+def test_hands_detach_at_the_elbow_singularity_before_the_switch(tmp_path: Path) -> None:
+    """With the wall 1.0 m away the arms start 41 degrees from straight; the push straightens them past the 40
+    degree threshold, and the hands let go before (17) fires, the cause recorded as the singularity."""
+    scenario = load_scenario("wall", ["scene.wall_distance=1.0", "initial.com_x=0.22", "run.duration=0.4"])
+    result = run_scenario(scenario, tmp_path, video=False, plots=False)
+    ev = result.metrics.events
+    assert ev.detach_cause == {"left_hand": "singularity", "right_hand": "singularity"}
+    assert ev.push_start is not None and ev.hand_detach_left is not None and ev.hand_detach_left > ev.push_start
+    assert ev.switch is None or ev.switch > ev.hand_detach_left
