@@ -69,6 +69,15 @@ def test_same_scenario_and_seed_give_identical_logs(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
+def test_the_seed_draws_the_sensor_noise(tmp_path: Path) -> None:
+    noisy = ["run.duration=0.3", "sensors.joint_position_noise=0.001", "sensors.joint_velocity_noise=0.01"]
+    a = run_scenario(load_scenario("wall", [*noisy, "run.seed=1"]), tmp_path / "a", video=False, plots=False).log
+    b = run_scenario(load_scenario("wall", [*noisy, "run.seed=1"]), tmp_path / "b", video=False, plots=False).log
+    c = run_scenario(load_scenario("wall", [*noisy, "run.seed=2"]), tmp_path / "c", video=False, plots=False).log
+    np.testing.assert_array_equal(a["tau"], b["tau"])
+    assert np.abs(a["tau"] - c["tau"]).max() > 1e-3
+
+
 def test_no_push_is_not_a_success(tmp_path: Path) -> None:
     scenario = load_scenario("wall", ["strategy.push_acceleration=0.01", "run.duration=2.0"])
     m = run_scenario(scenario, tmp_path, video=False, plots=False).metrics

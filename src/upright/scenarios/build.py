@@ -18,7 +18,7 @@ from upright.robots import get_robot_spec
 from upright.scenarios.config import Scenario, ScenarioError
 from upright.sim.mjcf import PhysicsConfig
 from upright.sim.scene import SceneConfig, WallConfig
-from upright.sim.simulator import Push, Simulator
+from upright.sim.simulator import Push, SensorConfig, Simulator
 
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
 
@@ -125,6 +125,17 @@ def build(s: Scenario) -> Built:
         if d.push_duration > 0
         else ()
     )
-    sim = Simulator(robot, scene, physics=PhysicsConfig(mass_scale=s.robot.sim_mass_scale), pushes=pushes)
+    n = s.sensors
+    sensors = SensorConfig(
+        joint_position_noise=n.joint_position_noise,
+        joint_velocity_noise=n.joint_velocity_noise,
+        base_noise=n.base_noise,
+        base_velocity_noise=n.base_velocity_noise,
+        delay_ticks=n.delay_ticks,
+        seed=s.run.seed,
+    )
+    sim = Simulator(
+        robot, scene, physics=PhysicsConfig(mass_scale=s.robot.sim_mass_scale), sensors=sensors, pushes=pushes
+    )
     sim.reset(posture.q)
     return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s))

@@ -91,6 +91,18 @@ class DisturbanceSection:
 
 
 @dataclass(frozen=True)
+class SensorsSection:
+    """Measurement imperfections, drawn with ``run.seed``: white noise on joint angles (rad) and rates
+    (rad/s), on the base pose (m, rad) and twist (m/s, rad/s), and a delay of whole control ticks."""
+
+    joint_position_noise: float = 0.0
+    joint_velocity_noise: float = 0.0
+    base_noise: float = 0.0
+    base_velocity_noise: float = 0.0
+    delay_ticks: int = 0
+
+
+@dataclass(frozen=True)
 class RunSection:
     """``duration`` of the run (s) and the noise ``seed``."""
 
@@ -110,6 +122,7 @@ class Scenario:
     contact: ContactSection = field(default_factory=ContactSection)
     strategy: StrategySection = field(default_factory=StrategySection)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
+    sensors: SensorsSection = field(default_factory=SensorsSection)
     run: RunSection = field(default_factory=RunSection)
 
     def __post_init__(self) -> None:
@@ -137,6 +150,11 @@ class Scenario:
             ("strategy.hand_release_time", self.strategy.hand_release_time >= 0),
             ("disturbance.push_duration", self.disturbance.push_duration >= 0),
             ("disturbance.push_time", self.disturbance.push_time >= 0),
+            ("sensors.joint_position_noise", 0 <= self.sensors.joint_position_noise <= 0.1),
+            ("sensors.joint_velocity_noise", 0 <= self.sensors.joint_velocity_noise <= 1.0),
+            ("sensors.base_noise", 0 <= self.sensors.base_noise <= 0.1),
+            ("sensors.base_velocity_noise", 0 <= self.sensors.base_velocity_noise <= 1.0),
+            ("sensors.delay_ticks", 0 <= self.sensors.delay_ticks <= 100),
             ("run.duration", 0 < self.run.duration <= 60),
             ("run.seed", self.run.seed >= 0),
         ]
