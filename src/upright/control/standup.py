@@ -165,6 +165,14 @@ class StandUp:
         standing = robot.standing_configuration()
         self._standing = standing[7:]
         self.max_height = float(robot.com(standing)[2]) + self.config.max_height_gain
+        # Half the width of the two feet's support polygon along y, shrunk by x_off.
+        self._half_width = (
+            max(
+                abs(robot.frame_placement(standing, s.name).translation[1]) + max(-s.y_range[0], s.y_range[1])
+                for s in robot.spec.soles
+            )
+            - self.x_off
+        )
         self.final_height: float | None = None
         self._velocity_cmd_x = 0.0
         self._switch_time: float | None = None
@@ -355,7 +363,7 @@ class StandUp:
                 self._release(hand, t, terms, "switch")
 
     def _check_settled(self, t: float, velocity: np.ndarray, xi: np.ndarray) -> None:
-        inside = abs(xi[0]) <= self.x_cor - self.x_off and abs(xi[1]) <= self._half_width()
+        inside = abs(xi[0]) <= self.x_cor - self.x_off and abs(xi[1]) <= self._half_width
         if np.linalg.norm(velocity) < self.config.settle_speed and inside:
             if self._still_since is None:
                 self._still_since = t
@@ -364,15 +372,6 @@ class StandUp:
                 self.events["settled"] = t
         else:
             self._still_since = None
-
-    def _half_width(self) -> float:
-        """Half the width of the two feet's support polygon along y."""
-        q = self.robot.standing_configuration()
-        outer = max(
-            abs(self.robot.frame_placement(q, s.name).translation[1]) + max(abs(s.y_range[0]), s.y_range[1])
-            for s in self.robot.spec.soles
-        )
-        return outer - self.x_off
 
     def _push_acceleration(self, t: float) -> float:
         """(11) smoothed by (25)."""
