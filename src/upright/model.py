@@ -198,12 +198,6 @@ class RobotModel:
         except ValueError:
             raise RobotSpecError(f"robot {self.spec.name!r} has no actuated joint {name!r}") from None
 
-    def group_indices(self, group: str) -> np.ndarray:
-        """Joint-vector indices of the joints of a group (``legs``, ``torso``, ``arms``, ...)."""
-        if group not in self.spec.joint_groups:
-            raise RobotSpecError(f"robot {self.spec.name!r} has no joint group {group!r}")
-        return np.array([self.joint_index(j) for j in self.spec.joint_groups[group]], dtype=int)
-
     # -- poses -------------------------------------------------------------------------------------------
     def joint_vector(self, angles: dict[str, float]) -> FloatArray:
         """A joint vector with the given angles and zeros elsewhere."""

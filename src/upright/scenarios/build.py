@@ -48,11 +48,17 @@ def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig]:
     return feet, hands
 
 
-def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
+def _wbc(robot: RobotModel, s: Scenario) -> PassivityWbc:
+    """A WBC with the scenario's initial contacts: both feet, both hands on the wall."""
     feet, hands = contact_configs(s)
     wbc = PassivityWbc(robot)
     for contact in foot_contacts(robot, feet) + hand_contacts(robot, WALL_NORMAL, hands):
         wbc.add_contact(contact)
+    return wbc
+
+
+def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
+    wbc = _wbc(robot, s)
     st = s.strategy
     config = StandUpConfig(
         push_start=st.push_start,
@@ -68,10 +74,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
 
 def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> None:
     """Refuse an initial posture that the contacts and torque limits cannot hold at rest, naming the limit."""
-    feet, hands = contact_configs(s)
-    wbc = PassivityWbc(robot)
-    for contact in foot_contacts(robot, feet) + hand_contacts(robot, WALL_NORMAL, hands):
-        wbc.add_contact(contact)
+    wbc = _wbc(robot, s)
     terms = robot.update(q0, np.zeros(robot.nv))
     result = wbc.command(terms, WbcReference.hold(terms.com, terms.base_rotation, q0[7:]), 0.0)
     error = result.qp.com_wrench - result.desired_wrench

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from upright.control.standup import PHASE_CODES, StandUp
 from upright.control.wrench_qp import QpStatus
@@ -223,8 +222,3 @@ def print_progress(t: float, duration: float) -> None:
     if t >= duration - 0.1 - 1e-9:
         sys.stderr.write("\n")
     sys.stderr.flush()
-
-
-def base_pitch(q: np.ndarray) -> np.ndarray:
-    """Base pitch angle (rad) per row of q."""
-    return np.array([pin.rpy.matrixToRpy(pin.Quaternion(r[6], r[3], r[4], r[5]).matrix())[1] for r in q])
