@@ -76,14 +76,15 @@ def simulate(
     com = np.empty((n, 3))
     bodies: list[str] = []
     start = time.perf_counter()
+    true_state = sim.state
     for k in range(n):
         measured = sim.measure()
         terms = robot.update(measured.q, measured.v)
         cmd = controller.command(terms, measured.t)
         t[k], q[k], v[k], tau[k] = sim.t, measured.q, measured.v, cmd.tau
-        com[k] = robot.com(sim.state.q)
+        com[k] = robot.com(true_state.q)
         bodies.append(",".join(sorted(sim.touching_bodies())))
         if on_tick is not None:
             on_tick()
-        sim.step(cmd.tau)
+        true_state = sim.step(cmd.tau)
     return RunLog(t=t, q=q, v=v, tau=tau, com=com, contact_bodies=tuple(bodies), wall_time=time.perf_counter() - start)
