@@ -180,7 +180,7 @@ def _cmd_hold(args: argparse.Namespace) -> int:
         recorder = VideoRecorder(sim, out / "video.mp4")
     print(
         f"holding {args.robot} in the {args.scene} scene for {args.duration:g} s "
-        "(gravity compensation + joint PD; the standing-up controller is not implemented yet)"
+        "(the gravity compensation + joint PD baseline; `upright run` stands up)"
     )
     log = simulate(sim, robot, controller, args.duration, on_tick=recorder.capture if recorder else None)
     written = [out / "log.npz", out / "summary.json"]
