@@ -227,6 +227,17 @@ class RobotModel:
         q[:3] -= mid
         return q
 
+    def support_box(self, margin: float = 0.0) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((x_min, x_max), (y_min, y_max)) of the soles at the standing configuration (world, m), each side
+        moved ``margin`` inward: the support polygon of the feet side by side."""
+        q = self.standing_configuration()
+        xs, ys = [], []
+        for sole in self.spec.soles:
+            p = self.frame_placement(q, sole.name).translation
+            xs += [p[0] + sole.x_range[0], p[0] + sole.x_range[1]]
+            ys += [p[1] + sole.y_range[0], p[1] + sole.y_range[1]]
+        return (min(xs) + margin, max(xs) - margin), (min(ys) + margin, max(ys) - margin)
+
     def com(self, q: FloatArray) -> FloatArray:
         """CoM position (m) at ``q``."""
         return np.array(pin.centerOfMass(self.model, self.data, q), dtype=float)

@@ -123,6 +123,7 @@ class CamOptimizer:
         self.rotation = np.array(base_rotation, dtype=float)
         self.arm_joints = np.asarray(arm_joints, dtype=int)
         self.arm_positions = np.array(joint_positions, dtype=float)[self.arm_joints]
+        self._slot = {int(j): k for k, j in enumerate(self.arm_joints)}  # joint index -> place in arm_positions
         self._lower = np.asarray(lower, dtype=float)[self.arm_joints]
         self._upper = np.asarray(upper, dtype=float)[self.arm_joints]
 
@@ -171,8 +172,7 @@ class CamOptimizer:
         x_ref_dot = np.concatenate([com_velocity_ref, omega_ref, joint_velocity_ref[free]])
         a_a, a_u = abar[:, adjusted], abar[:, unchanged]
         target = l_ref - a_u @ x_ref_dot[unchanged]  # (9)
-        arm_slot = {int(j): k for k, j in enumerate(self.arm_joints)}
-        arm_idx = np.array([arm_slot[int(j)] for j in adjusted_arms], dtype=int)
+        arm_idx = np.array([self._slot[int(j)] for j in adjusted_arms], dtype=int)
         rot_err = self.rotation @ pin.log3(self.rotation.T @ rotation_ref)  # x_a^ref - x_a^opt, world
         desired = np.concatenate(
             [
@@ -218,6 +218,5 @@ class CamOptimizer:
 
     def adopt_arms(self, joint_positions: np.ndarray, joints: np.ndarray) -> None:
         """Start the given arm joints of x_a^opt from ``joint_positions`` (their value when they join)."""
-        slot = {int(j): k for k, j in enumerate(self.arm_joints)}
         for j in joints:
-            self.arm_positions[slot[int(j)]] = joint_positions[int(j)]
+            self.arm_positions[self._slot[int(j)]] = joint_positions[int(j)]

@@ -6,9 +6,9 @@ the start; the push drives the CoM toward the feet, i.e. along ``-sign(x0)``.
 - **Balance** until ``push_start``: hold the initial posture.
 - **Push** (III-A). On x, the smoothed constant acceleration (11), (25)
   ``a^ref = -sign(x0) K (t - t0) / (t - t0 + K_t)`` is the CoM acceleration command (the feedforward of (6));
-  the x part of the CoM impedance is nulled by commanding the observer's position and velocity. The
-  saturation rule of IV-A: the commanded velocity is the integral of ``a^ref`` but never exceeds the
-  estimated velocity in magnitude, i.e. once the robot cannot follow, the command saturates at what it does.
+  the x part of the CoM impedance is nulled by commanding the observer's position and velocity. That also
+  covers the saturation rule of IV-A for the velocity: the commanded velocity is always the estimated one, so
+  it never runs ahead of what the robot does.
   On z, the inverted pendulum (12)-(13) of length ``l = |(x0, z0)|`` pivoting at the feet centre. On y, zero.
 - **Switch** (III-B): (17) is evaluated every tick on the observer's DCM and VRP with ``v_f^x = 0``.
 - **Rising** (III-C): the references go to x = y = 0 and z = z_f of (18). The paper commands zero x and y
@@ -34,7 +34,7 @@ TORO's numbers, at a CoM speed near the paper's 0.44 m/s (see tests/test_dcm.py)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -166,15 +166,9 @@ class StandUp:
         self._standing = standing[7:]
         self.max_height = float(robot.com(standing)[2]) + self.config.max_height_gain
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
-        self._half_width = (
-            max(
-                abs(robot.frame_placement(standing, s.name).translation[1]) + max(-s.y_range[0], s.y_range[1])
-                for s in robot.spec.soles
-            )
-            - self.x_off
-        )
+        (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
+        self._half_width = max(-y_lo, y_hi)
         self.final_height: float | None = None
-        self._velocity_cmd_x = 0.0
         self._switch_time: float | None = None
         self._plans: list[dcm.LinearVrpPlan] = []
         self._plan_com = np.zeros(3)
@@ -186,7 +180,7 @@ class StandUp:
         self._arm_start: dict[str, np.ndarray] = {}
         self._hands = [h.name for h in robot.spec.hands]
         self._elbow = {h.name: robot.joint_index(e) for h, e in zip(robot.spec.hands, robot.spec.elbows, strict=True)}
-        self._arm_joints = {h: self._arm_indices(h) for h in self._hands}
+        self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * dcm.GRAVITY])
         self.cam_reference = CamReference(
             CamReferenceConfig(self.x_cor, self.x_off, self.x_th, self.config.cam_kd, self.config.cam_kp)
@@ -197,10 +191,6 @@ class StandUp:
         )
         self._adopted: set[str] = set()
         self._last_optimized: WbcReference | None = None
-
-    def _arm_indices(self, hand: str) -> np.ndarray:
-        side = "left" if "left" in hand else "right"
-        return np.array([self.robot.joint_index(j) for j in self.robot.spec.joint_groups["arms"] if side in j], int)
 
     # -- per tick ----------------------------------------------------------------------------------------
     def command(self, terms: ModelTerms, t: float) -> WbcResult:
@@ -268,16 +258,14 @@ class StandUp:
         rotation = last.base_rotation @ pin.exp3(s * err)
         joints = last.joint_positions + s * (planned.joint_positions - last.joint_positions)
         joint_vel = ds * (planned.joint_positions - last.joint_positions)
-        return WbcReference(
-            planned.com,
-            planned.com_velocity,
-            planned.com_acceleration,
-            rotation,
-            ds * (last.base_rotation @ err),
-            np.zeros(3),
-            joints,
-            joint_vel,
-            np.zeros_like(joints),
+        return replace(
+            planned,
+            base_rotation=rotation,
+            base_angular_velocity=ds * (last.base_rotation @ err),
+            base_angular_acceleration=np.zeros(3),
+            joint_positions=joints,
+            joint_velocities=joint_vel,
+            joint_accelerations=np.zeros_like(joints),
         )
 
     def _optimize_cam(
@@ -320,16 +308,14 @@ class StandUp:
         joints[arms[mask]] = sol.arm_positions[mask]
         joint_vel[arms[mask]] = sol.arm_velocities[mask]
         joint_acc[arms[mask]] = 0.0
-        reference = WbcReference(
-            planned.com,
-            planned.com_velocity,
-            planned.com_acceleration,
-            sol.base_rotation,
-            sol.base_angular_velocity,
-            np.zeros(3),
-            joints,
-            joint_vel,
-            joint_acc,
+        reference = replace(
+            planned,
+            base_rotation=sol.base_rotation,
+            base_angular_velocity=sol.base_angular_velocity,
+            base_angular_acceleration=np.zeros(3),
+            joint_positions=joints,
+            joint_velocities=joint_vel,
+            joint_accelerations=joint_acc,
         )
         return reference, sol
 
@@ -387,9 +373,6 @@ class StandUp:
         acc = np.zeros(3)
         if self.phase is Phase.PUSH:
             a_x = self._push_acceleration(t)
-            self._velocity_cmd_x += a_x * self.dt
-            if abs(self._velocity_cmd_x) > abs(est.velocity[0]):  # saturation rule of IV-A
-                self._velocity_cmd_x = float(est.velocity[0])
             com[0], vel[0], acc[0] = est.position[0], est.velocity[0], a_x  # x impedance nulled
             com[1] = vel[1] = acc[1] = 0.0
             com[2], vel[2], acc[2] = self._pendulum(float(est.position[0]), float(est.velocity[0]), a_x)  # (12)

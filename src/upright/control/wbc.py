@@ -197,13 +197,18 @@ class PassivityWbc:
         self.qp = WrenchDistribution(c.qp)
         self.contacts: dict[str, Contact] = {}
         self._last: WbcResult | None = None
-        self._chains = {name: self._chain(name) for name in robot.contact_specs}
+        self._chains = {name: self._chain_of(name) for name in robot.contact_specs}
         self._rnea_data = robot.model.createData()
         self._rotations: dict[str, np.ndarray] = {}
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
 
-    def _chain(self, contact: str) -> np.ndarray:
+    def chain(self, contact: str) -> np.ndarray:
+        """Joint indices of a contact's chain: between the base and the contact, within its limb (a leg for a
+        sole, an arm for a hand)."""
+        return self._chains[contact]
+
+    def _chain_of(self, contact: str) -> np.ndarray:
         """Joint indices between the base and a contact, within its limb's group (legs or arms)."""
         model = self.robot.model
         spec = self.robot.contact_specs[contact]
@@ -249,7 +254,8 @@ class PassivityWbc:
     def command(self, terms: ModelTerms, reference: WbcReference, t: float) -> WbcResult:
         start = time.perf_counter()
         robot = self.robot
-        for name in [n for n, c in self.contacts.items() if c.is_released(t)]:
+        active = self.active_contact_names(t)
+        for name in [n for n in self.contacts if n not in active]:
             del self.contacts[name]
         contacts = list(self.contacts.values())
         kin = [terms.contacts[c.name] for c in contacts]

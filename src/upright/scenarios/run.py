@@ -16,7 +16,7 @@ import numpy as np
 from upright.control.standup import PHASE_CODES, StandUp
 from upright.control.wrench_qp import QpStatus
 from upright.metrics import Events, Metrics, SupportPolygon, evaluate
-from upright.model import RobotModel
+from upright.model import ModelTerms, RobotModel
 from upright.run import simulate
 from upright.scenarios.build import Built, build
 from upright.scenarios.config import Scenario, ScenarioError
@@ -31,22 +31,9 @@ class ScenarioResult:
     written: list[Path]
 
 
-def support_polygon(built: Built, margin: float) -> SupportPolygon:
-    robot = built.robot
-    q = robot.standing_configuration()
-    xs, ys = [], []
-    for sole in robot.spec.soles:
-        p = robot.frame_placement(q, sole.name).translation
-        xs += [p[0] + sole.x_range[0], p[0] + sole.x_range[1]]
-        ys += [p[1] + sole.y_range[0], p[1] + sole.y_range[1]]
-    return SupportPolygon((min(xs) + margin, max(xs) - margin), (min(ys) + margin, max(ys) - margin))
-
-
-def _largest_sole_tilt(robot: RobotModel, q: np.ndarray) -> float:
-    """The larger tilt (deg) of the two sole frames from level at ``q``."""
-    return max(
-        math.degrees(math.acos(min(1.0, robot.frame_placement(q, s.name).rotation[2, 2]))) for s in robot.spec.soles
-    )
+def _largest_sole_tilt(robot: RobotModel, terms: ModelTerms) -> float:
+    """The larger tilt (deg) of the two sole frames from level."""
+    return max(math.degrees(math.acos(min(1.0, terms.contacts[s.name].rotation[2, 2]))) for s in robot.spec.soles)
 
 
 def _log_arrays(
@@ -62,11 +49,12 @@ def _log_arrays(
     robot = built.robot
     com_vel = np.empty((len(ticks), 3))
     cam = np.empty((len(ticks), 3))
+    foot_tilt = np.empty(len(ticks))
     for k, (q, v) in enumerate(zip(run_q, run_v, strict=True)):
         terms = robot.update(q, v)
         com_vel[k], cam[k] = terms.com_velocity, terms.centroidal_momentum[3:]
+        foot_tilt[k] = _largest_sole_tilt(robot, terms)
     b = controller.b
-    foot_tilt = np.array([_largest_sole_tilt(robot, q) for q in run_q])
     log = {
         "t": run_t,
         "phase": np.array([PHASE_CODES[tk.phase] for tk in ticks]),
@@ -182,7 +170,7 @@ def run_scenario(
         feet=feet,
         hands=hands,
         detach_times=detach,
-        support=support_polygon(built, controller.x_off),
+        support=SupportPolygon(*built.robot.support_box(controller.x_off)),
         standing_com_height=standing_height,
         events=events,
         com_wrench_x=log["com_wrench"][:, 0],
