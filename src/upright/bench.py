@@ -16,14 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from upright.control.balance import foot_contacts, hand_contacts
-from upright.control.contacts import ContactConfig
-from upright.control.wbc import PassivityWbc, WbcReference
-from upright.model import RobotModel
-from upright.posture import wall_lean_posture
-from upright.robots import get_robot_spec
-from upright.sim.scene import SceneConfig, WallConfig
-from upright.sim.simulator import Simulator
+from upright.control.wbc import WbcReference
+from upright.scenarios import load_scenario
+from upright.scenarios.build import build
 
 STAGES = ("model_update", "reference_and_feedforward", "qp_build", "qp_solve", "torques")
 
@@ -53,16 +48,11 @@ class BenchResult:
 
 
 def run_bench(ticks: int = 5000, robot_name: str = "talos") -> BenchResult:
-    """Hold Talos leaning on a wall with both hands (CoM 0.18 m ahead of the feet) for ``ticks`` ticks."""
-    robot = RobotModel(get_robot_spec(robot_name), with_geometry=True)
-    q0 = wall_lean_posture(robot, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
-    sim = Simulator(robot, SceneConfig(kind="wall", wall=WallConfig(distance=0.7)))
-    state = sim.reset(q0)
-    wbc = PassivityWbc(robot)
-    feet = ContactConfig(friction=0.8)
-    hands = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
-    for contact in foot_contacts(robot, feet) + hand_contacts(robot, np.array([-1.0, 0.0, 0.0]), hands):
-        wbc.add_contact(contact)
+    """Hold Talos leaning on a wall with both hands (the `wall` scenario's set-up with the CoM 0.18 m ahead of
+    the feet) for ``ticks`` ticks, with the WBC alone (no standing-up command)."""
+    built = build(load_scenario("wall", ["initial.com_x=0.18", f"robot.name={robot_name}"]))
+    robot, q0, sim, wbc = built.robot, built.q0, built.sim, built.controller.wbc
+    state = sim.state
     reference = WbcReference.hold(robot.com(q0), pin.Quaternion(q0[3:7]).matrix(), q0[7:])
     samples = {name: np.empty(ticks) for name in STAGES}
     tick = np.empty(ticks)
