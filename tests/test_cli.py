@@ -93,7 +93,7 @@ def test_bench_prints_its_figures_as_json() -> None:
 
 
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
-    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: wall, wall-50n)")
+    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n)")
     _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration is out of range")
@@ -115,4 +115,5 @@ def test_list_shows_every_scenario_with_a_line() -> None:
     result = _upright("list")
     assert result.returncode == 0
     lines = result.stdout.strip().splitlines()
-    assert lines and lines[0].startswith("wall ") and "IV-B1" in lines[0]
+    assert any(line.startswith("wall ") and "IV-B1" in line for line in lines)
+    assert any(line.startswith("chair ") and "IV-B2" in line for line in lines)

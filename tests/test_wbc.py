@@ -162,7 +162,7 @@ def test_releases_one_hand_then_the_other(talos: RobotModel) -> None:
     controller = BalanceController(wbc, reference, releases=releases)
     log = simulate(sim, talos, controller, 3.5)
     by_time = {round(h.t, 3): h.active_contacts for h in controller.history}
-    assert set(by_time[0.4]) == set(talos.contact_specs)
+    assert set(by_time[0.4]) == {"left_foot", "right_foot", "left_hand", "right_hand"}
     assert "left_hand" not in by_time[1.0] and "right_hand" in by_time[1.0]
     assert set(by_time[3.4]) == {"left_foot", "right_foot"}
     feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}

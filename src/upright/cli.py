@@ -93,6 +93,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("success", str(m.success) + ("" if m.success else f"  ({m.failure_reason})")),
         ("push start", fmt(ev.push_start)),
         ("hands detach (L / R)", f"{fmt(ev.hand_detach_left)} / {fmt(ev.hand_detach_right)}  ({causes})"),
+        *([("seat-off", fmt(ev.seat_off))] if ev.seat_off is not None else []),
         ("switch", fmt(ev.switch)),
         ("settled", fmt(ev.settled)),
         ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.max_com_acc_x / 9.81:.2f} m g)"),

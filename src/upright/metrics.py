@@ -1,6 +1,7 @@
 """Success, fall and the figures of one standing-up run, computed from its log alone.
 
-**Fall**: a body other than the feet touches the environment (the hands may, until they detach); or the base
+**Fall**: a body other than the feet touches the environment (the hands may, until they detach; the thighs
+and pelvis may sit on the seat until seat-off; each for 0.3 s more while it lets go); or the base
 tilts more than 45 degrees; or the CoM drops below half the standing CoM height; or the state has NaN/Inf.
 
 **Success**: no fall, and from a time ``settled`` <= 3.1 s to the end of the run: only the feet touch anything;
@@ -20,6 +21,7 @@ import pinocchio as pin
 SETTLE_DEADLINE = 3.1  # s
 MAX_TILT_STANDING = 10.0  # deg
 MAX_TILT_FALL = 45.0  # deg
+RELEASE_GRACE = 0.3  # s a released hand or seat surface may still touch while it lets go
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,7 @@ class Events:
     push_start: float | None
     hand_detach_left: float | None
     hand_detach_right: float | None
+    seat_off: float | None
     detach_cause: dict[str, str]
     switch: float | None
     settled: float | None
@@ -97,8 +100,7 @@ def evaluate(
     dcm_xy: np.ndarray,
     contact_bodies: tuple[str, ...],
     feet: set[str],
-    hands: dict[str, str],
-    detach_times: dict[str, float | None],
+    supports: dict[str, float | None],
     support: SupportPolygon,
     standing_com_height: float,
     events: Events,
@@ -109,7 +111,8 @@ def evaluate(
     qp_failures: int,
     wall_time: float,
 ) -> Metrics:
-    """The metrics of the module docstring; ``hands`` maps a hand's body to its contact name."""
+    """The metrics of the module docstring. ``supports`` maps each body that may touch the environment before
+    it lets go (a hand, a thigh) to the time its contact was released (s; None: never released)."""
     n = len(t)
     finite = np.isfinite(q).all(axis=1) & np.isfinite(com).all(axis=1)
     tilt = tilt_degrees(np.nan_to_num(q))
@@ -118,12 +121,15 @@ def evaluate(
     allowed = []
     for k, bodies in enumerate(touching):
         ok = set(feet)
-        for body, name in hands.items():
-            detached = detach_times.get(name)
-            if detached is None or t[k] < detached + 0.3:  # a hand may still touch while it lets go
+        for body, released in supports.items():
+            if released is None or t[k] < released + RELEASE_GRACE:
                 ok.add(body)
         allowed.append(bodies <= ok)
     allowed_arr = np.array(allowed)
+
+    def allowed_bodies(k: int) -> set[str]:
+        return set(feet) | {b for b, r in supports.items() if r is None or t[k] < r + RELEASE_GRACE}
+
     reason = None
     fall_at = None
     checks = [
@@ -138,8 +144,8 @@ def evaluate(
             if fall_at is None or k < fall_at:
                 fall_at, reason = k, f"{why} at t = {t[k]:.2f} s"
                 if why.startswith("a body"):
-                    extra = sorted(touching[k] - feet - set(hands))
-                    reason += f" ({', '.join(extra) or 'a hand after letting go'})"
+                    extra = sorted(touching[k] - allowed_bodies(k))
+                    reason += f" ({', '.join(extra)})"
     fall = fall_at is not None
     good = (
         only_feet
@@ -167,6 +173,7 @@ def evaluate(
         events.push_start,
         events.hand_detach_left,
         events.hand_detach_right,
+        events.seat_off,
         events.detach_cause,
         events.switch,
         settled,

@@ -22,6 +22,7 @@ All arrays are in SI units; Jacobians are world-aligned (Pinocchio's LOCAL_WORLD
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -168,11 +169,13 @@ class RobotModel:
                 raise RobotSpecError(f"robot {spec.name!r}: joint {joint!r} is not a 1-DoF joint")
         model.armature[6:] = spec.armature
         self.contact_specs: dict[str, SoleSpec | HandSpec] = {}
-        for contact in (*spec.soles, *spec.hands):
+        every: tuple[SoleSpec | HandSpec, ...] = (*spec.soles, *spec.hands, *spec.seat)
+        for contact in every:
             if not model.existFrame(contact.parent_link):
                 raise RobotSpecError(f"robot {spec.name!r}: link {contact.parent_link!r} not found")
             parent = model.frames[model.getFrameId(contact.parent_link)]
-            placement = parent.placement * pin.SE3(np.eye(3), np.array(contact.offset))
+            rotation = np.array(contact.rotation).reshape(3, 3) if isinstance(contact, SoleSpec) else np.eye(3)
+            placement = parent.placement * pin.SE3(rotation, np.array(contact.offset))
             model.addFrame(pin.Frame(contact.name, parent.parentJoint, placement, pin.FrameType.OP_FRAME))
             self.contact_specs[contact.name] = contact
         self.model = model
@@ -191,6 +194,10 @@ class RobotModel:
         self._eye6 = np.eye(6)
 
     # -- indices -----------------------------------------------------------------------------------------
+    def contact_size(self, name: str) -> int:
+        """Dimension of a contact's wrench: 6 for a surface (sole, seat), 3 for a point (hand)."""
+        return self._contact_rows[name]
+
     def joint_index(self, name: str) -> int:
         """Index of an actuated joint in the joint vector (0 .. n_joints-1); q index is this + 7."""
         try:
@@ -207,14 +214,24 @@ class RobotModel:
         return out
 
     def standing_configuration(self) -> FloatArray:
-        """The spec's standing pose with the base placed so that the soles' mean frame is the world origin.
+        """The spec's standing pose, grounded (see `grounded_configuration`)."""
+        return self.grounded_configuration(self.spec.standing_pose)
+
+    def sitting_configuration(self) -> FloatArray:
+        """The spec's sitting pose (over the standing one), grounded: the start of the sitting inverse
+        kinematics."""
+        return self.grounded_configuration({**self.spec.standing_pose, **self.spec.sitting_pose})
+
+    def grounded_configuration(self, pose: Mapping[str, float]) -> FloatArray:
+        """Joint angles ``pose`` (name -> rad, others 0) with the base placed so that the soles' mean frame is
+        the world origin.
 
         The base orientation is set so that the mean sole is level (roll and pitch of the feet removed), the
         base height so that the soles are at z = 0, and the horizontal position so that the point midway
         between the sole frames is at x = y = 0 (the paper's frame {I}).
         """
         q = pin.neutral(self.model)
-        q[7:] = self.joint_vector(dict(self.spec.standing_pose))
+        q[7:] = self.joint_vector(dict(pose))
         left, right = (self.spec.soles[0].name, self.spec.soles[1].name)
         pin.framesForwardKinematics(self.model, self.data, q)
         mean_rot = self.data.oMf[self._frame_ids[left]].rotation

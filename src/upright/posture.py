@@ -7,10 +7,14 @@ Each iteration solves, with DAQP, the step
                 q_min + margin <= q_joints + dq_joints <= q_max - margin
 
 and, when joint limits make those equalities infeasible, the weighted least-squares step
-``sum_k || J_k dq - e_k ||^2 + w_p || ... ||^2`` under the same bounds. The tasks are: each foot's sole frame
+``sum_k || J_k dq - e_k ||^2 + w_p || ... ||^2`` under the same bounds; when their rows are linearly dependent
+(a seated thigh's and its foot's) or a seated posture meets its limits, the damped least-squares step
+``sum_k || J_k dq - e_k ||^2 + mu ||dq||^2``. The tasks are: each foot's sole frame
 at its target placement (6D, error ``log6``), each hand's contact point at its target position (3D), the CoM
-at its target (the axes asked for), and the joints near a reference posture (small weight, it settles the
-redundancy). The step is applied with ``pin.integrate`` and the loop stops when
+at its target (the axes asked for), each seat surface flat on its seat (3D: the height of its frame and the
+tilt of its normal, leaving where it sits on the seat free), frames asked to point up (2D: the tilt of their z
+axis), and the joints near a reference posture (small
+weight, it settles the redundancy). The step is applied with ``pin.integrate`` and the loop stops when
 every hard task (feet, hands, CoM) is met to ``tolerance``.
 """
 
@@ -25,6 +29,10 @@ import pinocchio as pin
 from upright.errors import UprightError
 from upright.model import RobotModel
 
+UP = np.array([0.0, 0.0, 1.0])
+LSQ_DAMPING = 1e-4  # Levenberg-Marquardt damping of the least-squares step on dependent rows
+DAQP_DEPENDENT_ROWS = -6  # DAQP's exit flag for linearly dependent equality constraints
+
 
 class PostureError(UprightError):
     """The inverse kinematics did not reach its targets."""
@@ -37,6 +45,9 @@ class PostureTargets:
     Attributes:
         soles: sole name -> placement of its sole frame.
         hands: hand name -> position of its contact point (the sphere centre).
+        seated: seat surface name -> height of the seat (m) its frame must lie on, its normal vertical.
+        vertical: frames whose z axis must point straight up (e.g. a hand pushing straight down on an armrest
+            along its forearm).
         com: CoM target; ``com_axes`` says which of its components are imposed.
         com_axes: indices of the imposed CoM axes, e.g. (0, 1) for the horizontal position only.
         posture: reference configuration for the joints (nq); the regularization pulls toward it.
@@ -45,6 +56,8 @@ class PostureTargets:
 
     soles: dict[str, pin.SE3]
     hands: dict[str, np.ndarray] = field(default_factory=dict)
+    seated: dict[str, float] = field(default_factory=dict)
+    vertical: tuple[str, ...] = ()
     com: np.ndarray | None = None
     com_axes: tuple[int, ...] = (0, 1)
     posture: np.ndarray | None = None
@@ -82,7 +95,9 @@ def solve_posture(
     lower = robot.position_lower + limit_margin
     upper = robot.position_upper - limit_margin
     q[7:] = np.clip(q[7:], lower, upper)
-    frame_ids = {name: model.getFrameId(name) for name in (*targets.soles, *targets.hands)}
+    frame_ids = {
+        name: model.getFrameId(name) for name in (*targets.soles, *targets.hands, *targets.seated, *targets.vertical)
+    }
     residuals: dict[str, float] = {}
     for it in range(1, iterations + 1):
         pin.computeJointJacobians(model, data, q)
@@ -105,6 +120,20 @@ def solve_posture(
             errs.append(err)
             weights.append(np.ones(3))
             residuals[name] = float(np.linalg.norm(err))
+        for name, height in targets.seated.items():
+            fid = frame_ids[name]
+            err = np.array([height - data.oMf[fid].translation[2]])
+            jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[2]])
+            errs.append(err)
+            weights.append(np.ones(1))
+            residuals[name] = float(abs(err[0]))
+        for name in (*targets.seated, *targets.vertical):
+            fid = frame_ids[name]
+            tilt = np.cross(data.oMf[fid].rotation[:, 2], UP)  # the rotation (world) that makes its z axis UP
+            jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[3, 4]])
+            errs.append(tilt[:2])
+            weights.append(np.ones(2))
+            residuals[f"{name} tilt"] = float(np.linalg.norm(tilt[:2]))
         if targets.com is not None:
             axes = list(targets.com_axes)
             com = pin.centerOfMass(model, data, q)
@@ -130,7 +159,18 @@ def solve_posture(
         hess = wp * posture_jac.T @ posture_jac + damping * np.eye(robot.nv)
         grad = -wp * posture_jac.T @ errs[-1]
         step, _, exitflag, _ = daqp.solve(hess, grad, hard_jac, bu, bl, sense)
-        if exitflag != 1:  # the hard tasks conflict with the joint limits: trade them off instead
+        if exitflag != 1 and (exitflag == DAQP_DEPENDENT_ROWS or targets.seated):
+            # dependent rows (a seated thigh's against its foot's), or a seated closed chain against its limits:
+            # least squares on the hard tasks, damped (exact where they are consistent; the posture's pull would
+            # leave millimetres)
+            w = np.concatenate(weights[:-1])
+            hess = hard_jac.T @ (w[:, None] * hard_jac) + LSQ_DAMPING * np.eye(robot.nv)
+            step, _, exitflag, _ = daqp.solve(
+                hess, -hard_jac.T @ (w * hard_err), np.zeros((0, robot.nv)), bu[: robot.nv], bl[: robot.nv]
+            )
+            if exitflag != 1:
+                break
+        elif exitflag != 1:  # the hard tasks conflict with the joint limits: trade them off instead
             jac = np.vstack(jacs)
             w = np.concatenate(weights)
             err = np.concatenate(errs)
@@ -167,5 +207,43 @@ def wall_lean_posture(
         raise PostureError(
             f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM "
             f"at x = {com_x} m: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm"
+        )
+    return solution
+
+
+def chair_sit_posture(
+    robot: RobotModel,
+    *,
+    seat_height: float,
+    com_x: float,
+    hand_positions: tuple[np.ndarray, np.ndarray] | None = None,
+) -> PostureSolution:
+    """Feet where they stand, the seat surfaces (`RobotSpec.seat`, the backs of the thighs) flat on a seat whose
+    top is at ``seat_height`` (m), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
+    contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical so that the
+    hand pushes straight down along it (and the wrist stays clear of the armrest). Raises `PostureError` when the
+    targets cannot be met."""
+    if not robot.spec.seat:
+        raise PostureError(f"robot {robot.spec.name!r} has no seat surfaces in its spec: it cannot sit")
+    q0 = robot.standing_configuration()
+    soles = {s.name: robot.frame_placement(q0, s.name) for s in robot.spec.soles}
+    guess = robot.sitting_configuration()
+    hands = {}
+    if hand_positions is not None:
+        hands = {h.name: np.asarray(p, dtype=float) for h, p in zip(robot.spec.hands, hand_positions, strict=True)}
+    targets = PostureTargets(
+        soles=soles,
+        hands=hands,
+        vertical=tuple(hands),
+        seated={s.name: seat_height for s in robot.spec.seat},
+        com=np.array([com_x, 0.0, 0.0]),
+        posture=guess,
+    )
+    solution = solve_posture(robot, targets, guess)
+    if not solution.converged:
+        worst = max(solution.residuals, key=lambda k: solution.residuals[k])
+        raise PostureError(
+            f"no sitting posture on a seat {seat_height} m high with the CoM at x = {com_x} m: {worst} misses its "
+            f"target by {solution.residuals[worst] * 1000:.1f} mm"
         )
     return solution

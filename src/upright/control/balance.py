@@ -23,6 +23,11 @@ def hand_contacts(robot: RobotModel, normal: np.ndarray, config: ContactConfig) 
     return [PointContact(hand.name, normal, config) for hand in robot.spec.hands]
 
 
+def seat_contacts(robot: RobotModel, config: ContactConfig) -> list[Contact]:
+    """The robot's seat surfaces (`RobotSpec.seat`, e.g. the backs of the thighs) as surface contacts."""
+    return [SurfaceContact(seat.name, seat, config) for seat in robot.spec.seat]
+
+
 @dataclass(frozen=True)
 class TickSummary:
     """The few numbers of one WBC tick that tests and logs read."""

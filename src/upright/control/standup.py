@@ -21,6 +21,10 @@ the start; the push drives the CoM toward the feet, i.e. along ``-sign(x0)``.
 - **Standing**: once the CoM speed stays below ``settle_speed`` and the DCM inside the support polygon shrunk
   by x_off for ``settle_time``, the references hold; the CAM optimizer stops (the standing-up motion is over)
   and the waist and arms return smoothly from its last output to the upright posture (see `_return_to_posture`).
+- **Seat** (sitting on a chair): the seat surfaces (`RobotSpec.seat`) are contacts of the WBC like the feet
+  through the push, so the seat carries what the feet and hands do not; seat-off is at the switch, where
+  their release ramps their normal force to zero over ``seat_release_time``. After the switch only the feet
+  may carry the robot, which is what (17) decides.
 - **Hands** detach (the WBC's smooth release) at the switch, or earlier when an elbow comes within
   ``elbow_threshold`` of straight: the paper's 40 degrees from the straight arm, which on Talos is the elbow
   angle where the shoulder-to-hand distance is largest (``RobotSpec.elbow_straight``, -0.119 rad, not 0).
@@ -69,6 +73,7 @@ class StandUpConfig:
         switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
         elbow_threshold: detach a hand when its elbow is within this angle of straight (rad); 40 degrees.
         hand_release_time: duration of a hand's release ramp (s).
+        seat_release_time: duration of the seat surfaces' release ramp at seat-off (s).
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
         settle_speed: CoM speed below which the robot counts as still (m/s).
         settle_time: how long it must stay still with the DCM inside the shrunk polygon (s).
@@ -89,6 +94,7 @@ class StandUpConfig:
     switch_horizon: float = 0.15
     elbow_threshold: float = math.radians(40.0)
     hand_release_time: float = 0.05
+    seat_release_time: float = 0.1
     posture_time: float = 1.0
     settle_speed: float = 0.05
     settle_time: float = 0.2
@@ -156,6 +162,7 @@ class StandUp:
             "push_start": None,
             "hand_detach_left": None,
             "hand_detach_right": None,
+            "seat_off": None,
             "switch": None,
             "settled": None,
         }
@@ -179,6 +186,7 @@ class StandUp:
         self._released_at: dict[str, float] = {}
         self._arm_start: dict[str, np.ndarray] = {}
         self._hands = [h.name for h in robot.spec.hands]
+        self._seat = [c.name for c in robot.spec.seat if c.name in wbc.contacts]
         self._elbow = {h.name: robot.joint_index(e) for h, e in zip(robot.spec.hands, robot.spec.elbows, strict=True)}
         self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * dcm.GRAVITY])
@@ -246,6 +254,12 @@ class StandUp:
             )
         )
         return result
+
+    def release_time(self, contact: str) -> float | None:
+        """When the strategy released a hand or seat surface (s), None if it has not."""
+        if contact in self._seat:
+            return self.events["seat_off"]
+        return self._released_at.get(contact)
 
     def _return_to_posture(self, t: float, planned: WbcReference) -> WbcReference:
         """Standing: the standing-up motion is over, and the waist and arms go from where the optimizer left
@@ -347,6 +361,10 @@ class StandUp:
         for hand in self._hands:
             if hand in self.wbc.contacts and hand not in self._released_at:
                 self._release(hand, t, terms, "switch")
+        for seat in self._seat:
+            self.wbc.release(seat, t, self.config.seat_release_time)
+        if self._seat:
+            self.events["seat_off"] = t
 
     def _check_settled(self, t: float, velocity: np.ndarray, xi: np.ndarray) -> None:
         inside = abs(xi[0]) <= self.x_cor - self.x_off and abs(xi[1]) <= self._half_width

@@ -209,12 +209,12 @@ class PassivityWbc:
         return self._chains[contact]
 
     def _chain_of(self, contact: str) -> np.ndarray:
-        """Joint indices between the base and a contact, within its limb's group (legs or arms)."""
+        """Joint indices between the base and a contact, within the joint group of the joint that carries it
+        (a leg for a sole or a thigh, an arm for a hand)."""
         model = self.robot.model
-        spec = self.robot.contact_specs[contact]
-        group = "legs" if spec in self.robot.spec.soles else "arms"
-        limb = set(self.robot.spec.joint_groups[group])
         fid = model.getFrameId(contact)
+        parent = model.names[model.frames[fid].parentJoint]
+        limb = next(set(g) for g in self.robot.spec.joint_groups.values() if parent in g)
         support = model.supports[model.frames[fid].parentJoint]
         return np.array([self.robot.joint_index(model.names[j]) for j in support if model.names[j] in limb], int)
 

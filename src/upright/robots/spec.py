@@ -21,15 +21,17 @@ from upright.errors import RobotSpecError
 
 @dataclass(frozen=True)
 class SoleSpec:
-    """A foot sole: a rectangle in the plane z = 0 of a sole frame.
+    """A flat contact surface: a rectangle in the plane z = 0 of its frame, z the outward normal. A foot sole,
+    or the back of a thigh that sits on a seat.
 
     Attributes:
         name: contact name, e.g. ``"left_foot"``.
         parent_link: URDF link the sole is rigidly attached to.
-        offset: position of the sole frame origin in ``parent_link``'s frame (m). The sole frame has the
-            orientation of ``parent_link`` (true for Talos and G1: their ankle frames are level at zero angle).
+        offset: position of the sole frame origin in ``parent_link``'s frame (m).
         x_range: (min, max) extent of the sole along the sole frame's x axis (m).
         y_range: (min, max) extent along y (m).
+        rotation: the sole frame's axes in ``parent_link``'s frame, as the columns of a rotation matrix given
+            row by row (9 numbers); the identity for feet (Talos and G1 ankle frames are level at zero angle).
     """
 
     name: str
@@ -37,10 +39,13 @@ class SoleSpec:
     offset: tuple[float, float, float]
     x_range: tuple[float, float]
     y_range: tuple[float, float]
+    rotation: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (self.x_range[0] < self.x_range[1] and self.y_range[0] < self.y_range[1]):
             raise RobotSpecError(f"sole {self.name!r}: ranges must be (min, max) with min < max")
+        if len(self.rotation) != 9:
+            raise RobotSpecError(f"sole {self.name!r}: rotation must have 9 entries (3x3, row by row)")
 
     @property
     def corners(self) -> tuple[tuple[float, float], ...]:
@@ -92,6 +97,9 @@ class RobotSpec:
         package_dirs: folders that ``package://`` mesh paths resolve against.
         soles: (left, right) foot soles.
         hands: (left, right) hand contact points.
+        seat: the surfaces the robot sits on, e.g. the backs of both thighs (empty: the robot cannot sit).
+        sitting_pose: joint name -> angle (rad) of a rough sitting pose, over the standing pose: where the
+            inverse kinematics of a sitting posture starts.
         locked_joints: joint name -> locked angle (rad). These joints are removed from both the Pinocchio and
             the MuJoCo model (their links become rigid parts of the parent link); see each spec for why.
         joint_groups: group name -> joint names, for the groups ``legs``, ``torso``, ``arms``, ``head``, and any
@@ -119,6 +127,8 @@ class RobotSpec:
     shoulder_links: tuple[str, str]
     torso_link: str
     standing_pose: Mapping[str, float] = field(default_factory=dict)
+    seat: tuple[SoleSpec, ...] = ()
+    sitting_pose: Mapping[str, float] = field(default_factory=dict)
     armature: float = 0.0
     collision_skip_links: tuple[str, ...] = ()
 

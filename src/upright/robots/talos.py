@@ -15,6 +15,14 @@ Choices, with their reasons:
 - **Elbow.** ``arm_*_4_joint`` (range [-2.356, 0] rad). The arm is singular (it can no longer lengthen) where
   the distance from the shoulder centre (``arm_*_3_link`` origin) to the hand contact point peaks: at
   -0.119 rad, not 0, because of the elbow's link offsets (checked in ``tests/test_robots.py``).
+- **Seat.** The backs of the thighs: on each ``leg_*_3_link`` a 0.25 m x 0.12 m rectangle 8 mm outside the
+  rear face of the thigh's fitted collision box (at x = -0.067 m in the link frame), centred on the box along y
+  (y = ±0.041 m) and from 5 cm above to 20 cm below the hip axis along the thigh. Its frame's x points along
+  the thigh toward the knee, its z out of the seat into the thigh. (The pelvis box cannot be the seat: the hip
+  axes lie 8 cm below it, so a sitting Talos rests on its thighs.)
+- **Hip links.** ``leg_*_1_link`` and ``leg_*_2_link`` (hip yaw and roll, inside the pelvis) get no collision
+  box: their fitted boxes reach 3 cm below their meshes, below the thighs of a sitting Talos, and the pelvis and
+  thigh boxes cover the region anyway.
 - **Armature.** 0.1 kg m² on every joint: the SRDF's rotor parameters (rotor inertia 1e-5 kg m², gear
   ratio 100, reflected as 1e-5 x 100²).
 - **Standing pose.** The SRDF's ``half_sitting`` configuration without its ankle roll of -0.0017 rad, which
@@ -57,6 +65,22 @@ def _sole(side: str) -> SoleSpec:
     )
 
 
+# Seat frame axes in the thigh link: x = -z_link (toward the knee), y = y_link, z = x_link (out of the seat).
+_THIGH_SEAT_ROTATION = (0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0)
+
+
+def _thigh(side: str) -> SoleSpec:
+    sign = 1.0 if side == "left" else -1.0
+    return SoleSpec(
+        name=f"{side}_thigh",
+        parent_link=f"leg_{side}_3_link",
+        offset=(-0.0746, sign * 0.041, -0.10),
+        x_range=(-0.15, 0.10),
+        y_range=(-0.06, 0.06),
+        rotation=_THIGH_SEAT_ROTATION,
+    )
+
+
 def _hand(side: str) -> HandSpec:
     gripper_links = tuple(
         f"gripper_{side}_{part}"
@@ -87,6 +111,12 @@ def talos() -> RobotSpec:
         package_dirs=package_dirs(),
         soles=(_sole("left"), _sole("right")),
         hands=(_hand("left"), _hand("right")),
+        seat=(_thigh("left"), _thigh("right")),
+        sitting_pose={
+            **{f"leg_{s}_3_joint": -1.6 for s in ("left", "right")},
+            **{f"leg_{s}_4_joint": 1.9 for s in ("left", "right")},
+            **{f"leg_{s}_5_joint": -0.35 for s in ("left", "right")},
+        },
         locked_joints={
             "gripper_left_joint": 0.0,
             "gripper_right_joint": 0.0,
@@ -104,4 +134,5 @@ def talos() -> RobotSpec:
         torso_link="torso_2_link",
         standing_pose=_HALF_SITTING,
         armature=0.1,
+        collision_skip_links=tuple(f"leg_{s}_{i}_link" for s in ("left", "right") for i in (1, 2)),
     )

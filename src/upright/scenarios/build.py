@@ -7,20 +7,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upright.control.balance import foot_contacts, hand_contacts
+from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
 from upright.control.contacts import ContactConfig
 from upright.control.standup import StandUp, StandUpConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.control.wrench_qp import QpStatus
+from upright.errors import SceneError
 from upright.model import RobotModel
-from upright.posture import PostureError, wall_lean_posture
+from upright.posture import PostureError, PostureSolution, chair_sit_posture, wall_lean_posture
 from upright.robots import get_robot_spec
 from upright.scenarios.config import Scenario, ScenarioError
-from upright.sim.mjcf import PhysicsConfig
-from upright.sim.scene import SceneConfig, WallConfig
+from upright.sim.mjcf import CHAIR_LEG, PhysicsConfig
+from upright.sim.scene import ChairConfig, SceneConfig, WallConfig
 from upright.sim.simulator import Push, SensorConfig, Simulator
 
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
+ARMREST_NORMAL = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass
@@ -34,7 +36,8 @@ class Built:
     controller: StandUp
 
 
-def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig]:
+def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig, ContactConfig]:
+    """The limits of the feet, the hands and the seat surfaces."""
     feet = ContactConfig(
         friction=s.scene.floor_friction,
         min_normal_force=s.contact.foot_min_normal_force,
@@ -45,14 +48,21 @@ def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig]:
         min_normal_force=s.contact.hand_min_normal_force,
         max_normal_force=s.contact.hand_max_normal_force,
     )
-    return feet, hands
+    seat = ContactConfig(friction=s.scene.seat_friction, min_normal_force=s.contact.seat_min_normal_force)
+    return feet, hands, seat
 
 
 def _wbc(robot: RobotModel, s: Scenario) -> PassivityWbc:
-    """A WBC with the scenario's initial contacts: both feet, both hands on the wall."""
-    feet, hands = contact_configs(s)
+    """A WBC with the scenario's initial contacts: both feet and both hands, on the wall or on the armrests;
+    on a chair also the seat surfaces (the backs of the thighs)."""
+    feet, hands, seat = contact_configs(s)
+    contacts = foot_contacts(robot, feet)
+    if s.scene.kind == "chair":
+        contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat)
+    else:
+        contacts += hand_contacts(robot, WALL_NORMAL, hands)
     wbc = PassivityWbc(robot)
-    for contact in foot_contacts(robot, feet) + hand_contacts(robot, WALL_NORMAL, hands):
+    for contact in contacts:
         wbc.add_contact(contact)
     return wbc
 
@@ -67,6 +77,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         switch_horizon=st.switch_horizon,
         elbow_threshold=math.radians(st.elbow_threshold_deg),
         hand_release_time=st.hand_release_time,
+        seat_release_time=st.seat_release_time,
         use_cam=st.use_cam,
     )
     return StandUp(robot, wbc, q0, config)
@@ -86,7 +97,11 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     ):
         return
     at_limit = [robot.joint_names[i] for i in np.flatnonzero(np.abs(result.tau) >= wbc.tau_limit * (1 - 1e-6))]
-    normals = {h: -float(result.qp.wrenches[h][0]) for h in ("left_hand", "right_hand") if h in result.qp.wrenches}
+    normals = {
+        h.name: wbc.contacts[h.name].normal_force(result.qp.wrenches[h.name], np.eye(3))
+        for h in robot.spec.hands
+        if h.name in result.qp.wrenches
+    }
     if at_limit:
         cause = f"the torque limit (75 % of the URDF effort) of {', '.join(at_limit)}"
     elif normals and max(normals.values()) >= s.contact.hand_max_normal_force - 1e-6:
@@ -99,29 +114,56 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     )
 
 
-def build(s: Scenario) -> Built:
-    if s.scene.kind != "wall":
-        raise ScenarioError(
-            f"{s.name}: scene.kind {s.scene.kind!r} is not supported by the standing-up runs yet (only 'wall')"
-        )
-    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True)
+def initial_posture(robot: RobotModel, s: Scenario) -> PostureSolution:
+    """The scenario's initial posture by inverse kinematics (`upright.posture`)."""
+    i = s.initial
     try:
-        posture = wall_lean_posture(
+        if s.scene.kind == "chair":
+            z = s.scene.armrest_height + robot.spec.hands[0].radius
+            hands = (np.array([i.hand_x, 0.5 * i.hand_spacing, z]), np.array([i.hand_x, -0.5 * i.hand_spacing, z]))
+            return chair_sit_posture(robot, seat_height=s.scene.seat_height, com_x=i.com_x, hand_positions=hands)
+        return wall_lean_posture(
             robot,
             wall_distance=s.scene.wall_distance,
-            hand_height=s.initial.hand_height,
-            hand_spacing=s.initial.hand_spacing,
-            com_x=s.initial.com_x,
+            hand_height=i.hand_height,
+            hand_spacing=i.hand_spacing,
+            com_x=i.com_x,
         )
     except PostureError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
-    check_static_feasibility(robot, posture.q, s)
-    scene = SceneConfig(
-        kind="wall",
-        wall=WallConfig(distance=s.scene.wall_distance, height=s.scene.wall_height),
-        floor_friction=s.scene.floor_friction,
-        hand_friction=s.scene.hand_friction,
+
+
+def scene_of(s: Scenario) -> SceneConfig:
+    """The simulated environment of a scenario."""
+    c = s.scene
+    return SceneConfig(
+        kind=c.kind,
+        wall=WallConfig(distance=c.wall_distance, height=c.wall_height),
+        chair=ChairConfig(
+            seat_height=c.seat_height,
+            seat_front=c.seat_front,
+            armrest_height=c.armrest_height,
+            armrest_spacing=s.initial.hand_spacing,
+            armrest_front=c.seat_front + CHAIR_LEG,
+        ),
+        floor_friction=c.floor_friction,
+        hand_friction=c.hand_friction,
+        seat_friction=c.seat_friction,
     )
+
+
+def build(s: Scenario) -> Built:
+    if s.scene.kind not in ("wall", "chair"):
+        raise ScenarioError(
+            f"{s.name}: scene.kind {s.scene.kind!r} has no standing-up run (the robot needs a wall or a chair)"
+        )
+    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True)
+    posture = initial_posture(robot, s)
+    check_static_feasibility(robot, posture.q, s)
+    try:
+        scene = scene_of(s)
+    except SceneError as exc:
+        raise ScenarioError(f"{s.name}: {exc}") from None
     d = s.disturbance
     pushes = (
         (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=robot.spec.torso_link),)

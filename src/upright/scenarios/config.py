@@ -34,13 +34,16 @@ class RobotSection:
 
 @dataclass(frozen=True)
 class SceneSection:
-    """Scene geometry (m) and friction. ``kind``: floor, wall or chair."""
+    """Scene geometry (m) and friction. ``kind``: floor, wall or chair. The wall's face is the plane x =
+    ``wall_distance``. The chair's seat top is at ``seat_height``, its front edge at x = ``seat_front``; its
+    armrests' tops at ``armrest_height``, their centre lines ``initial.hand_spacing`` apart (under the hands)."""
 
     kind: str = "wall"
     wall_distance: float = 0.7
     wall_height: float = 2.0
-    seat_height: float = 0.45
-    seat_front: float = -0.1
+    seat_height: float = 0.34
+    seat_front: float = -0.04
+    armrest_height: float = 0.6
     floor_friction: float = 0.8
     hand_friction: float = 0.6
     seat_friction: float = 0.6
@@ -48,12 +51,14 @@ class SceneSection:
 
 @dataclass(frozen=True)
 class InitialSection:
-    """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are at
-    ``hand_height``, ``hand_spacing`` apart along y, on the wall."""
+    """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are
+    ``hand_spacing`` apart along y, on the wall at ``hand_height``, or on the chair's armrests at x =
+    ``hand_x`` (the height is then the armrests')."""
 
     com_x: float = 0.2
     hand_height: float = 1.1
     hand_spacing: float = 0.6
+    hand_x: float = -0.2
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,7 @@ class ContactSection:
     hand_min_normal_force: float = 5.0
     foot_min_normal_force: float = 10.0
     foot_cop_margin: float = 0.03
+    seat_min_normal_force: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,7 @@ class StrategySection:
     switch_horizon: float = 0.15
     elbow_threshold_deg: float = 40.0
     hand_release_time: float = 0.05
+    seat_release_time: float = 0.1
     use_cam: bool = True
 
 
@@ -130,7 +137,10 @@ class Scenario:
             ("robot.sim_mass_scale", self.robot.sim_mass_scale > 0),
             ("scene.kind", self.scene.kind in ("wall", "chair", "floor")),
             ("scene.wall_distance", self.scene.wall_distance > 0),
-            ("scene.seat_height", self.scene.seat_height > 0),
+            ("scene.seat_height", 0.1 < self.scene.seat_height < 1.0),
+            ("scene.seat_front", -1.0 < self.scene.seat_front < 0.1),
+            ("scene.armrest_height", self.scene.seat_height < self.scene.armrest_height < 1.5),
+            ("scene.seat_friction", self.scene.seat_friction > 0),
             ("scene.floor_friction", self.scene.floor_friction > 0),
             ("scene.hand_friction", self.scene.hand_friction > 0),
             ("initial.hand_height", self.initial.hand_height > 0),
@@ -142,12 +152,14 @@ class Scenario:
             ),
             ("contact.foot_min_normal_force", self.contact.foot_min_normal_force >= 0),
             ("contact.foot_cop_margin", 0 <= self.contact.foot_cop_margin < 0.06),
+            ("contact.seat_min_normal_force", self.contact.seat_min_normal_force >= 0),
             ("strategy.push_start", self.strategy.push_start >= 0),
             ("strategy.push_acceleration", self.strategy.push_acceleration > 0),
             ("strategy.push_smoothing", self.strategy.push_smoothing > 0),
             ("strategy.switch_horizon", self.strategy.switch_horizon > 0),
             ("strategy.elbow_threshold_deg", 0 <= self.strategy.elbow_threshold_deg < 180),
             ("strategy.hand_release_time", self.strategy.hand_release_time >= 0),
+            ("strategy.seat_release_time", self.strategy.seat_release_time >= 0),
             ("disturbance.push_duration", self.disturbance.push_duration >= 0),
             ("disturbance.push_time", self.disturbance.push_time >= 0),
             ("sensors.joint_position_noise", 0 <= self.sensors.joint_position_noise <= 0.1),

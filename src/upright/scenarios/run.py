@@ -83,7 +83,7 @@ def _log_arrays(
         "foot_tilt_deg": foot_tilt,
     }
     for name in robot.contact_specs:
-        size = 6 if name.endswith("foot") else 3
+        size = robot.contact_size(name)
         log[f"contact_wrench_{name}"] = np.array([tk.wbc.qp.wrenches.get(name, np.zeros(size)) for tk in ticks])
     return log
 
@@ -148,13 +148,16 @@ def run_scenario(
     robot = built.robot
     sim = built.sim
     feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
-    hands = {sim.body_of_contact(h.name): h.name for h in robot.spec.hands}
-    detach = {"left_hand": controller.events["hand_detach_left"], "right_hand": controller.events["hand_detach_right"]}
     ev = controller.events
+    supports = {sim.body_of_contact(h.name): controller.release_time(h.name) for h in robot.spec.hands}
+    if built.scenario.scene.kind == "chair":  # the thighs, and the pelvis above them, sit until seat-off
+        for c in robot.spec.seat:
+            supports[sim.body_of_contact(c.name)] = supports[sim.base_body] = controller.release_time(c.name)
     events = Events(
         ev["push_start"],
         ev["hand_detach_left"],
         ev["hand_detach_right"],
+        ev["seat_off"],
         dict(controller.detach_cause),
         ev["switch"],
         ev["settled"],
@@ -168,8 +171,7 @@ def run_scenario(
         dcm_xy=log["dcm"][:, :2],
         contact_bodies=run.contact_bodies,
         feet=feet,
-        hands=hands,
-        detach_times=detach,
+        supports=supports,
         support=SupportPolygon(*built.robot.support_box(controller.x_off)),
         standing_com_height=standing_height,
         events=events,

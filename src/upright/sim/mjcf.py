@@ -44,6 +44,7 @@ from upright.sim.scene import SceneConfig
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch env geoms only
 ENV_CONTYPE, ENV_CONAFFINITY = 1, 2
 SOLE_THICKNESS = 0.02  # m, height of the sole box above the sole plane
+CHAIR_LEG = 0.04  # m, side of the chair's square legs and armrest posts, thickness of the armrest bars
 
 
 @dataclass(frozen=True)
@@ -190,31 +191,62 @@ class MjcfBuilder:
                 world, "wall", s.hand_friction, type="box", pos=_fmt(centre), size=_fmt(half), material="wall"
             )
         elif s.kind == "chair":
-            c = s.chair
-            seat_half = (0.5 * c.seat_depth, 0.5 * c.seat_width, 0.5 * c.seat_height)
-            seat_centre = (c.seat_front - seat_half[0], 0.0, seat_half[2])
+            self._write_chair(world)
+
+    def _write_chair(self, world: ET.Element) -> None:
+        """A seat slab on four legs (the space under its front stays free for the heels and calves) and, when
+        asked, two armrest bars, each on a post at its back end."""
+        s, c = self.scene, self.scene.chair
+        half_leg = 0.5 * CHAIR_LEG
+        slab_half = (0.5 * c.seat_depth, 0.5 * c.seat_width, 0.5 * c.seat_thickness)
+        slab_centre = (c.seat_front - slab_half[0], 0.0, c.seat_height - slab_half[2])
+        self._env_geom(
+            world,
+            "seat",
+            s.seat_friction,
+            type="box",
+            pos=_fmt(slab_centre),
+            size=_fmt(slab_half),
+            material="furniture",
+        )
+        leg_half_height = 0.5 * (c.seat_height - c.seat_thickness)
+        for fb, x in (("front", c.seat_front - half_leg), ("back", c.seat_front - c.seat_depth + half_leg)):
+            for side, sign in (("left", 1.0), ("right", -1.0)):
+                self._env_geom(
+                    world,
+                    f"chair_leg_{fb}_{side}",
+                    s.seat_friction,
+                    type="box",
+                    pos=_fmt((x, sign * (0.5 * c.seat_width - half_leg), leg_half_height)),
+                    size=_fmt((half_leg, half_leg, leg_half_height)),
+                    material="furniture",
+                )
+        if not c.armrests:
+            return
+        bar_half = (0.5 * c.armrest_length, 0.5 * c.armrest_width, 0.5 * CHAIR_LEG)
+        post_half_height = 0.5 * (c.armrest_height - CHAIR_LEG)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            y = sign * 0.5 * c.armrest_spacing
+            centre = (c.armrest_front - bar_half[0], y, c.armrest_height - bar_half[2])
             self._env_geom(
                 world,
-                "seat",
-                s.seat_friction,
+                f"armrest_{side}",
+                s.hand_friction,
                 type="box",
-                pos=_fmt(seat_centre),
-                size=_fmt(seat_half),
+                pos=_fmt(centre),
+                size=_fmt(bar_half),
                 material="furniture",
             )
-            if c.armrests:
-                arm_half = (0.5 * c.armrest_length, 0.5 * c.armrest_width, 0.5 * c.armrest_height)
-                for side, sign in (("left", 1.0), ("right", -1.0)):
-                    centre = (c.armrest_front - arm_half[0], sign * 0.5 * c.armrest_spacing, arm_half[2])
-                    self._env_geom(
-                        world,
-                        f"armrest_{side}",
-                        s.hand_friction,
-                        type="box",
-                        pos=_fmt(centre),
-                        size=_fmt(arm_half),
-                        material="furniture",
-                    )
+            post = (c.armrest_front - c.armrest_length + half_leg, y, post_half_height)
+            self._env_geom(
+                world,
+                f"armrest_post_{side}",
+                s.seat_friction,
+                type="box",
+                pos=_fmt(post),
+                size=_fmt((half_leg, 0.5 * c.armrest_width, post_half_height)),
+                material="furniture",
+            )
 
     # -- robot -------------------------------------------------------------------------------------------
     def body_name(self, joint_id: int) -> str:

@@ -43,10 +43,11 @@ class WallConfig:
 
 @dataclass(frozen=True)
 class ChairConfig:
-    """A rigid chair behind the robot: a seat box and optional armrests.
+    """A rigid chair behind the robot: a seat slab on four legs and optional armrests (bars on posts).
 
     Attributes:
         seat_height: height of the seat's top face (m).
+        seat_thickness: thickness of the seat slab (m); below it the chair is open but for its legs.
         seat_front: x of the seat's front edge (m), < 0 (behind the feet).
         seat_depth: extent of the seat along -x from its front edge (m).
         seat_width: extent along y (m), centred on y = 0.
@@ -59,9 +60,10 @@ class ChairConfig:
     """
 
     seat_height: float = 0.45
+    seat_thickness: float = 0.05
     seat_front: float = -0.1
     seat_depth: float = 0.4
-    seat_width: float = 0.5
+    seat_width: float = 0.7
     armrests: bool = True
     armrest_height: float = 0.62
     armrest_spacing: float = 0.62
@@ -72,11 +74,21 @@ class ChairConfig:
     def __post_init__(self) -> None:
         _positive(
             self,
-            ("seat_height", "seat_depth", "seat_width", "armrest_height", "armrest_width", "armrest_length"),
+            (
+                "seat_height",
+                "seat_thickness",
+                "seat_depth",
+                "seat_width",
+                "armrest_height",
+                "armrest_width",
+                "armrest_length",
+            ),
             "scene.chair",
         )
         if self.seat_front >= 0.0:
             raise SceneError(f"scene.chair.seat_front must be < 0 (behind the feet), got {self.seat_front}")
+        if self.seat_thickness >= self.seat_height:
+            raise SceneError("scene.chair.seat_thickness must be below seat_height")
         if self.armrests and self.armrest_spacing <= self.armrest_width:
             raise SceneError("scene.chair.armrest_spacing must exceed armrest_width")
 

@@ -203,6 +203,11 @@ class Simulator:
         """The true state now."""
         return self._true_state()
 
+    @property
+    def base_body(self) -> str:
+        """The MuJoCo body of the floating base (the first body under the world)."""
+        return str(self.model.body(1).name)
+
     def body_of_contact(self, contact: str) -> str:
         """The MuJoCo body (a URDF link) that carries the geom of a spec contact (``left_foot``, ...)."""
         try:

@@ -1,0 +1,55 @@
+"""The chair scenario's set-up: Talos sits on its thighs with its hands on the armrests, and seat-off happens
+at the switch. (The full stand-up from the chair does not succeed yet; see tests/test_standup.py.)"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from upright.scenarios import load_scenario
+from upright.scenarios.build import build
+from upright.scenarios.run import run_scenario
+
+ENV_GEOMS = {"floor", "seat", "armrest_left", "armrest_right"}
+
+
+@pytest.fixture(scope="module")
+def chair():
+    return build(load_scenario("chair"))
+
+
+def test_at_rest_only_the_feet_thighs_and_hands_touch_the_chair_and_floor(chair) -> None:
+    """In MuJoCo, at the solved posture, every robot-environment contact is a sole on the floor, a thigh's seat
+    surface on the seat or a hand on its armrest, and nothing penetrates more than 1 mm."""
+    sim = chair.sim
+    m, d = sim.model, sim.data
+    mujoco.mj_forward(m, d)
+    allowed = {
+        ("floor", "left_foot"),
+        ("floor", "right_foot"),
+        ("seat", "left_thigh"),
+        ("seat", "right_thigh"),
+        ("armrest_left", "left_hand"),
+        ("armrest_right", "right_hand"),
+    }
+    pairs = set()
+    for i in range(d.ncon):
+        c = d.contact[i]
+        names = tuple(sorted((m.geom(c.geom1).name, m.geom(c.geom2).name), key=lambda n: n not in ENV_GEOMS))
+        pairs.add(names)
+        assert c.dist > -1e-3, names
+    assert pairs <= allowed
+    assert {("seat", "left_thigh"), ("seat", "right_thigh"), ("floor", "left_foot"), ("floor", "right_foot")} <= pairs
+
+
+def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path) -> None:
+    result = run_scenario(load_scenario("chair", ["run.duration=0.8"]), tmp_path, video=False, plots=False)
+    ev = result.metrics.events
+    assert ev.switch is not None and ev.seat_off == ev.switch
+    log = result.log
+    seat_n = log["contact_wrench_left_thigh"][:, 2] + log["contact_wrench_right_thigh"][:, 2]
+    assert seat_n[0] > 200.0  # the planned seat force at rest: the thighs carry a share of the weight
+    t = log["t"]
+    after = t > ev.switch + 0.1 + 1e-3  # the 0.1 s release ramp is over
+    assert after.any() and np.all(seat_n[after] == 0.0)
