@@ -22,6 +22,12 @@ def talos() -> RobotModel:
     return RobotModel(get_robot_spec("talos"), with_geometry=True)
 
 
+@pytest.fixture(scope="session")
+def talos_sitting() -> RobotModel:
+    """Talos with the backs of its thighs as contacts."""
+    return RobotModel(get_robot_spec("talos"), with_geometry=True, with_seat=True)
+
+
 def random_state(robot: RobotModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A configuration with joints uniform within their limits, a random base pose, and a random velocity."""
     q = pin.neutral(robot.model)

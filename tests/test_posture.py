@@ -31,30 +31,32 @@ def test_unreachable_wall_is_refused_with_the_task_that_fails(talos: RobotModel)
         wall_lean_posture(talos, wall_distance=2.5, hand_height=1.1, hand_spacing=0.6, com_x=0.1)
 
 
-def test_chair_sit_puts_the_thighs_flat_on_the_seat_and_the_forearms_vertical(talos: RobotModel) -> None:
+def test_chair_sit_puts_the_thighs_flat_on_the_seat_and_the_forearms_vertical(talos_sitting: RobotModel) -> None:
     hands = (np.array([-0.2, 0.36, 0.62]), np.array([-0.2, -0.36, 0.62]))
-    solution = chair_sit_posture(talos, seat_height=0.34, com_x=-0.18, hand_positions=hands)
+    solution = chair_sit_posture(talos_sitting, seat_height=0.34, com_x=-0.18, hand_positions=hands)
     assert solution.converged
     q = solution.q
-    assert np.all(q[7:] >= talos.position_lower) and np.all(q[7:] <= talos.position_upper)
-    assert talos.com(q)[0] == pytest.approx(-0.18, abs=1e-6)
-    for seat in talos.spec.seat:
-        placement = talos.frame_placement(q, seat.name)
+    assert np.all(q[7:] >= talos_sitting.position_lower) and np.all(q[7:] <= talos_sitting.position_upper)
+    assert talos_sitting.com(q)[0] == pytest.approx(-0.18, abs=1e-6)
+    for seat in talos_sitting.spec.seat:
+        placement = talos_sitting.frame_placement(q, seat.name)
         assert placement.translation[2] == pytest.approx(0.34, abs=1e-6)
         np.testing.assert_allclose(placement.rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-6)  # normal up
         assert placement.rotation[0, 0] > 0.9  # along the thigh, toward the knee: forward
-    for hand, target in zip(talos.spec.hands, hands, strict=True):
-        placement = talos.frame_placement(q, hand.name)
+    for hand, target in zip(talos_sitting.spec.hands, hands, strict=True):
+        placement = talos_sitting.frame_placement(q, hand.name)
         np.testing.assert_allclose(placement.translation, target, atol=1e-6)
         np.testing.assert_allclose(placement.rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-6)  # forearm vertical
-    q0 = talos.standing_configuration()
-    for sole in talos.spec.soles:
+    q0 = talos_sitting.standing_configuration()
+    for sole in talos_sitting.spec.soles:
         np.testing.assert_allclose(
-            talos.frame_placement(q, sole.name).homogeneous, talos.frame_placement(q0, sole.name).homogeneous, atol=1e-6
+            talos_sitting.frame_placement(q, sole.name).homogeneous,
+            talos_sitting.frame_placement(q0, sole.name).homogeneous,
+            atol=1e-6,
         )
 
 
-def test_a_seat_too_high_for_flat_thighs_is_refused(talos: RobotModel) -> None:
+def test_a_seat_too_high_for_flat_thighs_is_refused(talos_sitting: RobotModel) -> None:
     # With the shins vertical the thighs lie flat at about 0.38 m; higher, the feet would leave the floor.
     with pytest.raises(PostureError, match=r"no sitting posture on a seat 0.6 m high.*misses its target by"):
-        chair_sit_posture(talos, seat_height=0.6, com_x=-0.18)
+        chair_sit_posture(talos_sitting, seat_height=0.6, com_x=-0.18)

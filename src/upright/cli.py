@@ -140,7 +140,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from upright.sim.scene import scene_config
 
     scene = scene_config(args.scene)
-    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
+    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True, with_seat=args.scene == "chair")
     xml = build_mjcf(robot, scene)
     try:
         args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -134,7 +134,10 @@ class RobotModel:
     (``left_foot``, ``right_hand``, ...). ``model`` is Pinocchio's; treat it as read-only.
     """
 
-    def __init__(self, spec: RobotSpec, *, with_geometry: bool = False) -> None:
+    def __init__(self, spec: RobotSpec, *, with_geometry: bool = False, with_seat: bool = False) -> None:
+        """``with_geometry`` loads the URDF's visual and collision geometry (for the MuJoCo model);
+        ``with_seat`` adds the spec's seat surfaces as contacts (sitting scenes only: every contact costs
+        Jacobians each tick)."""
         spec.check_files()
         self.spec = spec
         full = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
@@ -169,7 +172,7 @@ class RobotModel:
                 raise RobotSpecError(f"robot {spec.name!r}: joint {joint!r} is not a 1-DoF joint")
         model.armature[6:] = spec.armature
         self.contact_specs: dict[str, SoleSpec | HandSpec] = {}
-        every: tuple[SoleSpec | HandSpec, ...] = (*spec.soles, *spec.hands, *spec.seat)
+        every: tuple[SoleSpec | HandSpec, ...] = (*spec.soles, *spec.hands, *(spec.seat if with_seat else ()))
         for contact in every:
             if not model.existFrame(contact.parent_link):
                 raise RobotSpecError(f"robot {spec.name!r}: link {contact.parent_link!r} not found")

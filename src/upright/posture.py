@@ -223,8 +223,10 @@ def chair_sit_posture(
     contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical so that the
     hand pushes straight down along it (and the wrist stays clear of the armrest). Raises `PostureError` when the
     targets cannot be met."""
-    if not robot.spec.seat:
-        raise PostureError(f"robot {robot.spec.name!r} has no seat surfaces in its spec: it cannot sit")
+    if not robot.spec.seat or robot.spec.seat[0].name not in robot.contact_specs:
+        raise PostureError(
+            f"robot {robot.spec.name!r} cannot sit: no seat surfaces in its spec, or its model was built without them"
+        )
     q0 = robot.standing_configuration()
     soles = {s.name: robot.frame_placement(q0, s.name) for s in robot.spec.soles}
     guess = robot.sitting_configuration()

@@ -157,7 +157,7 @@ def build(s: Scenario) -> Built:
         raise ScenarioError(
             f"{s.name}: scene.kind {s.scene.kind!r} has no standing-up run (the robot needs a wall or a chair)"
         )
-    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True)
+    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
     posture = initial_posture(robot, s)
     check_static_feasibility(robot, posture.q, s)
     try:
