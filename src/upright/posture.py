@@ -201,13 +201,22 @@ def wall_lean_posture(
     for hand, sign in zip(robot.spec.hands, (1.0, -1.0), strict=True):
         hands[hand.name] = np.array([wall_distance - hand.radius, sign * 0.5 * hand_spacing, hand_height])
     targets = PostureTargets(soles=soles, hands=hands, com=np.array([com_x, 0.0, 0.0]), posture=q0)
-    solution = solve_posture(robot, targets, q0)
+    return _solved(
+        robot,
+        targets,
+        q0,
+        f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM at "
+        f"x = {com_x} m",
+    )
+
+
+def _solved(robot: RobotModel, targets: PostureTargets, start: np.ndarray, what: str) -> PostureSolution:
+    """`solve_posture` from ``start``; `PostureError` ("``what``: <task> misses its target by ... mm") when it
+    does not converge."""
+    solution = solve_posture(robot, targets, start)
     if not solution.converged:
         worst = max(solution.residuals, key=lambda k: solution.residuals[k])
-        raise PostureError(
-            f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM "
-            f"at x = {com_x} m: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm"
-        )
+        raise PostureError(f"{what}: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm")
     return solution
 
 
@@ -241,11 +250,6 @@ def chair_sit_posture(
         com=np.array([com_x, 0.0, 0.0]),
         posture=guess,
     )
-    solution = solve_posture(robot, targets, guess)
-    if not solution.converged:
-        worst = max(solution.residuals, key=lambda k: solution.residuals[k])
-        raise PostureError(
-            f"no sitting posture on a seat {seat_height} m high with the CoM at x = {com_x} m: {worst} misses its "
-            f"target by {solution.residuals[worst] * 1000:.1f} mm"
-        )
-    return solution
+    return _solved(
+        robot, targets, guess, f"no sitting posture on a seat {seat_height} m high with the CoM at x = {com_x} m"
+    )
