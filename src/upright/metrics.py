@@ -118,17 +118,11 @@ def evaluate(
     tilt = tilt_degrees(np.nan_to_num(q))
     touching = [set(row.split(",")) - {""} for row in contact_bodies]
     only_feet = np.array([bodies <= feet for bodies in touching])
-    allowed = []
-    for k, bodies in enumerate(touching):
-        ok = set(feet)
-        for body, released in supports.items():
-            if released is None or t[k] < released + RELEASE_GRACE:
-                ok.add(body)
-        allowed.append(bodies <= ok)
-    allowed_arr = np.array(allowed)
 
     def allowed_bodies(k: int) -> set[str]:
         return set(feet) | {b for b, r in supports.items() if r is None or t[k] < r + RELEASE_GRACE}
+
+    allowed_arr = np.array([bodies <= allowed_bodies(k) for k, bodies in enumerate(touching)])
 
     reason = None
     fall_at = None

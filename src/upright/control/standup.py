@@ -186,7 +186,7 @@ class StandUp:
         self._released_at: dict[str, float] = {}
         self._arm_start: dict[str, np.ndarray] = {}
         self._hands = [h.name for h in robot.spec.hands]
-        self._seat = [c.name for c in robot.spec.seat if c.name in robot.contact_specs and c.name in wbc.contacts]
+        self._seat = [c.name for c in robot.spec.seat if c.name in wbc.contacts]
         self._elbow = {h.name: robot.joint_index(e) for h, e in zip(robot.spec.hands, robot.spec.elbows, strict=True)}
         self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * dcm.GRAVITY])
