@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from upright.scenarios import load_scenario
+from upright.scenarios import ScenarioError, load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.run import run_scenario
 
@@ -53,3 +53,15 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
     t = log["t"]
     after = t > ev.switch + 0.1 + 1e-3  # the 0.1 s release ramp is over
     assert after.any() and np.all(seat_n[after] == 0.0)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("initial.hand_x=-0.5", r"initial.hand_x = -0.5 m is not over the armrests \(x from -0.4 to 0 m\)"),
+        ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
+    ],
+)
+def test_hands_or_thighs_off_the_chair_are_refused(override: str, message: str) -> None:
+    with pytest.raises(ScenarioError, match=message):
+        build(load_scenario("chair", [override]))

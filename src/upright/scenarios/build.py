@@ -133,19 +133,41 @@ def initial_posture(robot: RobotModel, s: Scenario) -> PostureSolution:
         raise ScenarioError(f"{s.name}: {exc}") from None
 
 
+def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
+    """Refuse a sitting posture whose seat surfaces are not over the chair's seat (the controller would lean on
+    air)."""
+    back, front = chair.seat_front - chair.seat_depth, chair.seat_front
+    for seat in robot.spec.seat:
+        placement = robot.frame_placement(q0, seat.name)
+        xs = [(placement * np.array([x, y, 0.0]))[0] for x, y in seat.corners]
+        if min(xs) < back or max(xs) > front:
+            raise ScenarioError(
+                f"{s.name}: the thigh {seat.name!r} reaches x from {min(xs):.3f} to {max(xs):.3f} m, beyond the seat "
+                f"(x from {back:g} to {front:g} m); move scene.seat_front"
+            )
+
+
 def scene_of(s: Scenario) -> SceneConfig:
-    """The simulated environment of a scenario."""
+    """The simulated environment of a scenario. On a chair the hands must land on the armrests, which run back
+    from the seat's front edge."""
     c = s.scene
+    chair = ChairConfig(
+        seat_height=c.seat_height,
+        seat_front=c.seat_front,
+        armrest_height=c.armrest_height,
+        armrest_spacing=s.initial.hand_spacing,
+        armrest_front=c.seat_front + CHAIR_LEG,
+    )
+    back, front = chair.armrest_front - chair.armrest_length, chair.armrest_front
+    if c.kind == "chair" and not back < s.initial.hand_x < front:
+        raise ScenarioError(
+            f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "
+            f"(x from {back:g} to {front:g} m)"
+        )
     return SceneConfig(
         kind=c.kind,
         wall=WallConfig(distance=c.wall_distance, height=c.wall_height),
-        chair=ChairConfig(
-            seat_height=c.seat_height,
-            seat_front=c.seat_front,
-            armrest_height=c.armrest_height,
-            armrest_spacing=s.initial.hand_spacing,
-            armrest_front=c.seat_front + CHAIR_LEG,
-        ),
+        chair=chair,
         floor_friction=c.floor_friction,
         hand_friction=c.hand_friction,
         seat_friction=c.seat_friction,
@@ -157,13 +179,15 @@ def build(s: Scenario) -> Built:
         raise ScenarioError(
             f"{s.name}: scene.kind {s.scene.kind!r} has no standing-up run (the robot needs a wall or a chair)"
         )
-    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
-    posture = initial_posture(robot, s)
-    check_static_feasibility(robot, posture.q, s)
     try:
         scene = scene_of(s)
     except SceneError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
+    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
+    posture = initial_posture(robot, s)
+    if s.scene.kind == "chair":
+        check_on_the_chair(robot, posture.q, s, scene.chair)
+    check_static_feasibility(robot, posture.q, s)
     d = s.disturbance
     pushes = (
         (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=robot.spec.torso_link),)
