@@ -88,7 +88,54 @@ def _standing_wbc(robot: RobotModel):
     return wbc, q, terms, WbcReference.hold(terms.com, np.eye(3), q[7:])
 
 
-def test_infeasible_limits_fall_back_without_nan(talos: RobotModel) -> None:
+def _relaxed_cost(x, hess, grad, jprime, tau0, limit, weight):
+    """The relaxed QP's objective at wrenches x, with the optimal slacks for them."""
+    excess = np.maximum(np.abs(tau0 - jprime.T @ x) - limit, 0.0)
+    return 0.5 * x @ hess @ x + grad @ x + weight * excess @ excess
+
+
+def test_relaxed_qp_exceeds_the_torque_bounds_least(talos: RobotModel) -> None:
+    """Bounds no distribution meets: the relaxed solution keeps every contact row, and SciPy's SLSQP on the
+    same problem (wrenches only, the slacks eliminated; its rows tightened by 0.01 so that its answer, which
+    SLSQP lets overshoot a row by about 1e-3, is feasible) finds no lower cost."""
+    from scipy.linalg import block_diag
+    from scipy.optimize import minimize
+
+    problem = _lean_problem(talos)
+    contacts, kin, jprime = problem
+    limit = 0.75 * talos.effort_limit
+    tau0 = np.zeros(talos.n_joints)
+    tau0[-14:] = 1.2 * limit[-14:] * np.sign(np.sin(np.arange(14)))  # arm feedforward beyond its bounds
+    qp = WrenchDistribution()
+    desired = np.array([-200.0, 0, talos.mass * 9.81, 0, 0, 0])
+    sol = qp.solve(contacts, [k.adjoint for k in kin], [k.rotation for k in kin], jprime, desired, tau0, limit, 0.0)
+    assert sol.status is QpStatus.RELAXED
+    contact_rows = _all_rows(contacts, kin, jprime, sol, tau0, limit)[: -talos.n_joints]
+    assert np.max(contact_rows) <= 1e-6
+    g = np.hstack([k.adjoint.T for k in kin])
+    w = np.concatenate([qp.config.force_weight, qp.config.moment_weight])
+    hess = 2.0 * g.T @ (w[:, None] * g) + 2.0 * qp.config.regularization * np.eye(g.shape[1])
+    grad = -2.0 * g.T @ (w * desired)
+    a = block_diag(*[c.rows(k.rotation, 0.0)[0] for c, k in zip(contacts, kin, strict=True)])
+    b = np.concatenate([c.rows(k.rotation, 0.0)[1] for c, k in zip(contacts, kin, strict=True)])
+    args = (hess, grad, jprime, tau0, limit, qp.config.slack_weight)
+    start = np.zeros(g.shape[1])
+    start[[2, 8]] = 0.5 * talos.mass * 9.81  # both feet's normal forces: inside every contact row
+    other = minimize(
+        _relaxed_cost,
+        start,
+        args=args,
+        constraints={"type": "ineq", "fun": lambda x: b - 0.01 - a @ x},
+        method="SLSQP",
+        options={"maxiter": 500, "ftol": 1e-10},
+    )
+    ours = _relaxed_cost(sol.vector, *args)
+    assert ours <= _relaxed_cost(other.x, *args) + 1e-6 * abs(ours)
+
+
+def test_infeasible_limits_fall_back_without_nan(talos: RobotModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the relaxed QP fails too (forced here), the last optimal wrenches, then damping only."""
+    monkeypatch.setattr(WrenchDistribution, "_relaxed", lambda *args: None)
     wbc, q, terms, reference = _standing_wbc(talos)
     first = wbc.command(terms, reference, 0.0)
     assert first.qp.status is QpStatus.OPTIMAL

@@ -18,8 +18,9 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
    this is the sign that makes the closed loop (4) passive (the printed eq. (6) shows ``+ w_c^imp``).
 4. Wrench distribution (6) with torque limits (22): `WrenchDistribution`.
 5. Torques (7): ``tau = tau_ff - J'^T w_ct - S_f^T tau_f^imp``, clipped to ``tau_bar`` (never exceeded even on a
-   fallback). When the QP fails, the last optimal distribution of the same contact set is used; when there is
-   none, the declared fallback is a damping-only torque ``-D_f qdot``. The joint impedance
+   fallback). When (22) cannot hold, the relaxed QP (wrench_qp.py) exceeds the bounds as little as it can
+   before the clip; when DAQP fails on that too, the last optimal distribution of the same contact set is used;
+   when there is none, the declared fallback is a damping-only torque ``-D_f qdot``. The joint impedance
    ``tau_f^imp = K_f (q - q^cmd) + D_f (qdot - qdot^cmd)``, saturated at half of ``tau_bar`` so that no free
    joint's own impedance can make (22) infeasible, acts on the free joints: those in no contact chain
    (the torso, an arm whose hand is off; a leg whose foot is down and an arm whose hand pushes are contact

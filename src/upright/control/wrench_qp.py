@@ -10,10 +10,18 @@ Variable: the stacked wrenches ``w`` of the active contacts, one named block per
 per-axis weight. DAQP's workspace is set up once per contact set and updated in place every tick; the
 previous solution seeds the next (warm start).
 
-When DAQP reports no optimal solution (infeasible limits, iteration limit), the declared fallback is, in order:
-each active contact's wrench of the last optimal solve it took part in (whatever the contact set was then),
-scaled into the current normal-force bounds; else zero wrenches. The status says which, and the WBC clips
-torques to the limits in any case.
+When DAQP reports no optimal solution, the torque limits (22) are what cannot hold (the contact rows alone are
+always feasible: the unilateral, friction and CoP rows contain every wrench of normal force within its bounds
+and zero tangential part). The declared fallback is then, in order:
+
+1. the *relaxed* QP: (22) with a slack ``s >= 0`` per joint, ``|tau_0 - J'^T w| <= tau_bar + s``, and
+   ``slack_weight ||s||^2`` added to the cost: the distribution that tracks ``w_d`` while exceeding the torque
+   bounds as little as possible (the WBC then clips the torques to ``tau_bar``);
+2. each active contact's wrench of the last optimal solve it took part in (whatever the contact set was then),
+   scaled into the current normal-force bounds;
+3. zero wrenches.
+
+The status says which; the WBC clips torques to the limits in every case.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from upright.control.contacts import Contact
 
 class QpStatus(StrEnum):
     OPTIMAL = "optimal"
+    RELAXED = "relaxed"
     FALLBACK_LAST = "fallback_last"
     FALLBACK_ZERO = "fallback_zero"
 
@@ -44,12 +53,15 @@ class WrenchQpConfig:
         moment_weight: weight of the CoM moment error per axis (1/(N m)^2); the paper weights the angular part
             higher than the force part.
         regularization: eps, weight of ||w||^2, which spreads the load between the contacts.
+        slack_weight: weight of the torque-bound excess ||s||^2 in the relaxed QP (1/(N m)^2); large, so that
+            a newton-metre over a bound costs as much as 100 N of CoM force error.
         iteration_limit: DAQP's iteration limit.
     """
 
     force_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)
     moment_weight: tuple[float, float, float] = (10.0, 10.0, 10.0)
     regularization: float = 1e-4
+    slack_weight: float = 1e4
     iteration_limit: int = 500
 
 
@@ -183,9 +195,13 @@ class WrenchDistribution:
                 self._last[name] = x[s].copy()
         else:
             self.fallbacks += 1
-            x = self._fallback(contacts, rotations, blocks, t)
-            known = all(c.name in self._last for c in contacts)
-            status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
+            relaxed = self._relaxed(hess, grad, a, bu, bl, joint_jacobian.shape[1])
+            if relaxed is not None:
+                x, status = relaxed, QpStatus.RELAXED
+            else:
+                x = self._fallback(contacts, rotations, blocks, t)
+                known = all(c.name in self._last for c in contacts)
+                status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
             iterations, lam = 0, np.zeros(len(bu))
         ax = a @ x
         violation = float(np.max(np.maximum(ax - bu, bl - ax))) if len(bu) else 0.0
@@ -221,6 +237,31 @@ class WrenchDistribution:
             int(info["iterations"]),
             np.asarray(info["lam"], dtype=float),
         )
+
+    def _relaxed(
+        self, hess: np.ndarray, grad: np.ndarray, a: np.ndarray, bu: np.ndarray, bl: np.ndarray, n: int
+    ) -> np.ndarray | None:
+        """The relaxed QP of the module docstring; the wrenches, or None when DAQP fails on it too. Variable
+        ``(s, w)``: the slacks first, so that ``s >= 0`` are DAQP's simple bounds."""
+        m, size = a.shape[0] - n, a.shape[1]
+        h = np.zeros((n + size, n + size))
+        h[:n, :n] = 2.0 * self.config.slack_weight * np.eye(n)
+        h[n:, n:] = hess
+        f = np.concatenate([np.zeros(n), grad])
+        rows = np.zeros((m + 2 * n, n + size))
+        rows[:m, n:] = a[:m]
+        rows[m : m + n, :n] = -np.eye(n)  # tau_0 - J'^T w - s <= tau_bar
+        rows[m : m + n, n:] = a[m:]
+        rows[m + n :, :n] = np.eye(n)  # tau_0 - J'^T w + s >= -tau_bar
+        rows[m + n :, n:] = a[m:]
+        upper = np.concatenate([np.full(n, 1e30), bu[:m], bu[m:], np.full(n, 1e30)])
+        lower = np.concatenate([np.zeros(n), bl[:m], np.full(n, -1e30), bl[m:]])
+        sense = np.zeros(len(upper), dtype=np.int32)
+        x, _, exitflag, _ = daqp.solve(h, f, rows, upper, lower, sense)
+        if exitflag != 1 or x is None:
+            return None
+        x = np.asarray(x, dtype=float)[n:]
+        return x if math.isfinite(float(x @ x)) else None
 
     def _fallback(
         self, contacts: list[Contact], rotations: list[np.ndarray], blocks: WrenchBlocks, t: float
