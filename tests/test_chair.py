@@ -58,7 +58,7 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("initial.hand_x=-0.5", r"initial.hand_x = -0.5 m is not over the armrests \(x from -0.4 to 0 m\)"),
+        ("initial.hand_x=0.0", r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)"),
         ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
     ],
 )

@@ -97,6 +97,27 @@ def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
         m.geom("armrest_left")
 
 
+def test_a_tilted_seat_has_its_front_edge_where_asked_and_legs_up_to_it(talos: RobotModel) -> None:
+    tilt = np.radians(20.0)
+    chair = ChairConfig(seat_height=0.4, seat_front=-0.15, seat_tilt=tilt, armrests=False)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, SceneConfig(kind="chair", chair=chair)))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    seat = m.geom("seat")
+    rot = d.geom_xmat[seat.id].reshape(3, 3)
+    np.testing.assert_allclose(rot[:, 2], [np.sin(tilt), 0.0, np.cos(tilt)], atol=1e-9)  # the top's normal
+    front_top = d.geom_xpos[seat.id] + rot @ (seat.size * np.array([1.0, 0.0, 1.0]))
+    np.testing.assert_allclose(front_top[[0, 2]], [-0.15, 0.4], atol=1e-9)
+    back_top = d.geom_xpos[seat.id] + rot @ (seat.size * np.array([-1.0, 0.0, 1.0]))
+    assert back_top[0] == pytest.approx(chair.seat_back) and back_top[2] == pytest.approx(chair.seat_top(back_top[0]))
+    for fb in ("front", "back"):
+        leg = m.geom(f"chair_leg_{fb}_left")
+        x, top = leg.pos[0], leg.pos[2] + leg.size[2]
+        underside = chair.seat_top(x) - chair.seat_thickness / np.cos(tilt)
+        assert leg.pos[2] - leg.size[2] == pytest.approx(0.0)  # on the floor
+        assert top == pytest.approx(underside)  # up to the slab's underside above its centre line
+
+
 def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
     physics = PhysicsConfig(timestep=0.0005, joint_friction_scale=0.0, mass_scale=1.1)
     m = mujoco.MjModel.from_xml_string(build_mjcf(talos, scene_config("floor"), physics))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from upright.model import RobotModel
-from upright.posture import PostureError, chair_sit_posture, wall_lean_posture
+from upright.posture import PostureError, SeatPlane, chair_sit_posture, wall_lean_posture
 
 
 def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
@@ -60,3 +60,19 @@ def test_a_seat_too_high_for_flat_thighs_is_refused(talos_sitting: RobotModel) -
     # With the shins vertical the thighs lie flat at about 0.38 m; higher, the feet would leave the floor.
     with pytest.raises(PostureError, match=r"no sitting posture on a seat 0.6 m high.*misses its target by"):
         chair_sit_posture(talos_sitting, seat_height=0.6, com_x=-0.18)
+
+
+def test_a_tilted_seat_holds_the_thighs_on_its_plane(talos_sitting: RobotModel) -> None:
+    """A seat tilted 20 degrees forward, 0.38 m high at its front edge x = -0.15 m: each thigh's frame lies on
+    the seat's plane with its normal along the plane's."""
+    tilt, height, front = np.radians(20.0), 0.38, -0.15
+    plane = SeatPlane.tilted(height, tilt, front)
+    np.testing.assert_allclose(plane.normal, [np.sin(tilt), 0.0, np.cos(tilt)])
+    np.testing.assert_allclose(plane.tangents() @ plane.normal, 0.0, atol=1e-12)
+    assert plane.normal @ np.array([front, 0.3, height]) == pytest.approx(plane.offset)  # the front edge
+    solution = chair_sit_posture(talos_sitting, seat_height=height, seat_tilt=tilt, seat_front=front, com_x=-0.18)
+    assert solution.converged
+    for seat in talos_sitting.spec.seat:
+        placement = talos_sitting.frame_placement(solution.q, seat.name)
+        assert plane.normal @ placement.translation == pytest.approx(plane.offset, abs=1e-6)
+        np.testing.assert_allclose(placement.rotation[:, 2], plane.normal, atol=1e-6)

@@ -16,8 +16,8 @@ pytestmark = pytest.mark.slow
 
 CHAIR_XFAIL = pytest.mark.xfail(
     strict=True,
-    reason="the chair scenario does not stand up yet: the torque-bound arms make the wrench QP infeasible from the "
-    "start of the push (README, known limits)",
+    reason="the chair scenario does not stand up yet: the seat as a 6D contact, a push capped near 1.5 m/s^2 and a "
+    "switch with the VRP behind the heels (README, known limits)",
 )
 
 

@@ -20,6 +20,7 @@ every hard task (feet, hands, CoM) is met to ``tolerance``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import daqp
@@ -39,13 +40,35 @@ class PostureError(UprightError):
 
 
 @dataclass(frozen=True)
+class SeatPlane:
+    """A seat's top: the points p (world, m) with ``normal . p = offset``; ``normal`` is a unit vector pointing
+    up out of the seat (`UP` for a level seat, whose ``offset`` is then its height)."""
+
+    normal: np.ndarray
+    offset: float
+
+    @staticmethod
+    def tilted(height: float, tilt: float, x: float = 0.0) -> SeatPlane:
+        """A seat tilted forward (toward +x, front edge lower) by ``tilt`` (rad) whose top is at ``height`` (m)
+        above the line x = ``x`` (m)."""
+        normal = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+        return SeatPlane(normal, float(normal @ np.array([x, 0.0, height])))
+
+    def tangents(self) -> np.ndarray:
+        """Two unit vectors (rows) spanning the plane, the first in the x-z plane."""
+        t1 = np.cross([0.0, 1.0, 0.0], self.normal)
+        t1 /= np.linalg.norm(t1)
+        return np.vstack([t1, np.cross(self.normal, t1)])
+
+
+@dataclass(frozen=True)
 class PostureTargets:
     """What the posture must satisfy (world frame, m).
 
     Attributes:
         soles: sole name -> placement of its sole frame.
         hands: hand name -> position of its contact point (the sphere centre).
-        seated: seat surface name -> height of the seat (m) its frame must lie on, its normal vertical.
+        seated: seat surface name -> the seat plane its frame must lie on, its normal along the plane's.
         vertical: frames whose z axis must point straight up (e.g. a hand pushing straight down on an armrest
             along its forearm).
         com: CoM target; ``com_axes`` says which of its components are imposed.
@@ -56,7 +79,7 @@ class PostureTargets:
 
     soles: dict[str, pin.SE3]
     hands: dict[str, np.ndarray] = field(default_factory=dict)
-    seated: dict[str, float] = field(default_factory=dict)
+    seated: dict[str, SeatPlane] = field(default_factory=dict)
     vertical: tuple[str, ...] = ()
     com: np.ndarray | None = None
     com_axes: tuple[int, ...] = (0, 1)
@@ -120,20 +143,24 @@ def solve_posture(
             errs.append(err)
             weights.append(np.ones(3))
             residuals[name] = float(np.linalg.norm(err))
-        for name, height in targets.seated.items():
+        aligned = {name: (plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
+        aligned.update({name: (UP, np.eye(3)[:2]) for name in targets.vertical})
+        for name, plane in targets.seated.items():
             fid = frame_ids[name]
-            err = np.array([height - data.oMf[fid].translation[2]])
-            jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[2]])
+            err = np.array([plane.offset - plane.normal @ data.oMf[fid].translation])
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            jacs.append((plane.normal @ jac)[None])
             errs.append(err)
             weights.append(np.ones(1))
             residuals[name] = float(abs(err[0]))
-        for name in (*targets.seated, *targets.vertical):
+        for name, (normal, tangents) in aligned.items():
             fid = frame_ids[name]
-            tilt = np.cross(data.oMf[fid].rotation[:, 2], UP)  # the rotation (world) that makes its z axis UP
-            jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[[3, 4]])
-            errs.append(tilt[:2])
+            tilt = np.cross(data.oMf[fid].rotation[:, 2], normal)  # the rotation (world) that turns its z to normal
+            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:]
+            jacs.append(tangents @ jac)
+            errs.append(tangents @ tilt)
             weights.append(np.ones(2))
-            residuals[f"{name} tilt"] = float(np.linalg.norm(tilt[:2]))
+            residuals[f"{name} tilt"] = float(np.linalg.norm(tangents @ tilt))
         if targets.com is not None:
             axes = list(targets.com_axes)
             com = pin.centerOfMass(model, data, q)
@@ -226,9 +253,12 @@ def chair_sit_posture(
     seat_height: float,
     com_x: float,
     hand_positions: tuple[np.ndarray, np.ndarray] | None = None,
+    seat_tilt: float = 0.0,
+    seat_front: float = 0.0,
 ) -> PostureSolution:
     """Feet where they stand, the seat surfaces (`RobotSpec.seat`, the backs of the thighs) flat on a seat whose
-    top is at ``seat_height`` (m), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
+    top is at ``seat_height`` (m) at its front edge x = ``seat_front`` (m) and tilted forward by ``seat_tilt``
+    (rad, front edge lower), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
     contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical so that the
     hand pushes straight down along it (and the wrist stays clear of the armrest). Raises `PostureError` when the
     targets cannot be met."""
@@ -246,7 +276,7 @@ def chair_sit_posture(
         soles=soles,
         hands=hands,
         vertical=tuple(hands),
-        seated={s.name: seat_height for s in robot.spec.seat},
+        seated={s.name: SeatPlane.tilted(seat_height, seat_tilt, seat_front) for s in robot.spec.seat},
         com=np.array([com_x, 0.0, 0.0]),
         posture=guess,
     )

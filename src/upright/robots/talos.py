@@ -15,9 +15,11 @@ Choices, with their reasons:
 - **Elbow.** ``arm_*_4_joint`` (range [-2.356, 0] rad). The arm is singular (it can no longer lengthen) where
   the distance from the shoulder centre (``arm_*_3_link`` origin) to the hand contact point peaks: at
   -0.119 rad, not 0, because of the elbow's link offsets (checked in ``tests/test_robots.py``).
-- **Seat.** The backs of the thighs: on each ``leg_*_3_link`` a 0.25 m x 0.12 m rectangle 8 mm outside the
+- **Seat.** The backs of the thighs: on each ``leg_*_3_link`` a 0.15 m x 0.12 m rectangle 8 mm outside the
   rear face of the thigh's fitted collision box (at x = -0.067 m in the link frame), centred on the box along y
-  (y = ±0.041 m) and from 5 cm above to 20 cm below the hip axis along the thigh. Its frame's x points along
+  (y = ±0.041 m) and from 5 cm above to 10 cm below the hip axis along the thigh: the buttock end, so that a
+  seat can carry the robot behind its CoM (what lets the push accelerate it toward the feet) and its front
+  edge can stay clear of the calves. Its frame's x points along
   the thigh toward the knee, its z out of the seat into the thigh. (The pelvis box cannot be the seat: the hip
   axes lie 8 cm below it, so a sitting Talos rests on its thighs.)
 - **Hip links.** ``leg_*_1_link`` and ``leg_*_2_link`` (hip yaw and roll, inside the pelvis) get no collision
@@ -75,7 +77,7 @@ def _thigh(side: str) -> SoleSpec:
         name=f"{side}_thigh",
         parent_link=f"leg_{side}_3_link",
         offset=(-0.0746, sign * 0.041, -0.10),
-        x_range=(-0.15, 0.10),
+        x_range=(-0.15, 0.0),
         y_range=(-0.06, 0.06),
         rotation=_THIGH_SEAT_ROTATION,
     )

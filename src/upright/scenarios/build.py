@@ -121,7 +121,14 @@ def initial_posture(robot: RobotModel, s: Scenario) -> PostureSolution:
         if s.scene.kind == "chair":
             z = s.scene.armrest_height + robot.spec.hands[0].radius
             hands = (np.array([i.hand_x, 0.5 * i.hand_spacing, z]), np.array([i.hand_x, -0.5 * i.hand_spacing, z]))
-            return chair_sit_posture(robot, seat_height=s.scene.seat_height, com_x=i.com_x, hand_positions=hands)
+            return chair_sit_posture(
+                robot,
+                seat_height=s.scene.seat_height,
+                seat_tilt=math.radians(s.scene.seat_tilt),
+                seat_front=s.scene.seat_front,
+                com_x=i.com_x,
+                hand_positions=hands,
+            )
         return wall_lean_posture(
             robot,
             wall_distance=s.scene.wall_distance,
@@ -136,7 +143,7 @@ def initial_posture(robot: RobotModel, s: Scenario) -> PostureSolution:
 def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
     """Refuse a sitting posture whose seat surfaces are not over the chair's seat (the controller would lean on
     air)."""
-    back, front = chair.seat_front - chair.seat_depth, chair.seat_front
+    back, front = chair.seat_back, chair.seat_front
     for seat in robot.spec.seat:
         placement = robot.frame_placement(q0, seat.name)
         xs = [(placement * np.array([x, y, 0.0]))[0] for x, y in seat.corners]
@@ -154,6 +161,7 @@ def scene_of(s: Scenario) -> SceneConfig:
     chair = ChairConfig(
         seat_height=c.seat_height,
         seat_front=c.seat_front,
+        seat_tilt=math.radians(c.seat_tilt),
         armrest_height=c.armrest_height,
         armrest_spacing=s.initial.hand_spacing,
         armrest_front=c.seat_front + CHAIR_LEG,

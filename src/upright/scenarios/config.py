@@ -35,7 +35,8 @@ class RobotSection:
 @dataclass(frozen=True)
 class SceneSection:
     """Scene geometry (m) and friction. ``kind``: floor, wall or chair. The wall's face is the plane x =
-    ``wall_distance``. The chair's seat top is at ``seat_height``, its front edge at x = ``seat_front``; its
+    ``wall_distance``. The chair's seat top is at ``seat_height`` at its front edge x = ``seat_front``, the seat
+    tilted forward by ``seat_tilt`` (degrees, front edge lower, like a sit-stand stool's); its
     armrests' tops at ``armrest_height``, their centre lines ``initial.hand_spacing`` apart (under the hands)."""
 
     kind: str = "wall"
@@ -43,6 +44,7 @@ class SceneSection:
     wall_height: float = 2.0
     seat_height: float = 0.34
     seat_front: float = -0.04
+    seat_tilt: float = 0.0
     armrest_height: float = 0.6
     floor_friction: float = 0.8
     hand_friction: float = 0.6
@@ -139,6 +141,7 @@ class Scenario:
             ("scene.wall_distance", self.scene.wall_distance > 0),
             ("scene.seat_height", 0.1 < self.scene.seat_height < 1.0),
             ("scene.seat_front", -1.0 < self.scene.seat_front < 0.1),
+            ("scene.seat_tilt", 0.0 <= self.scene.seat_tilt <= 45.0),
             ("scene.armrest_height", self.scene.seat_height < self.scene.armrest_height < 1.5),
             ("scene.seat_friction", self.scene.seat_friction > 0),
             ("scene.floor_friction", self.scene.floor_friction > 0),

@@ -28,6 +28,7 @@ environment geom's (robot geoms have lower priority), so the scene config alone 
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -199,7 +200,13 @@ class MjcfBuilder:
         s, c = self.scene, self.scene.chair
         half_leg = 0.5 * CHAIR_LEG
         slab_half = (0.5 * c.seat_depth, 0.5 * c.seat_width, 0.5 * c.seat_thickness)
-        slab_centre = (c.seat_front - slab_half[0], 0.0, c.seat_height - slab_half[2])
+        # the slab turned about y by the tilt: its local +x (forward) points down by seat_tilt
+        cos, sin = math.cos(c.seat_tilt), math.sin(c.seat_tilt)
+        slab_centre = (
+            c.seat_front - slab_half[0] * cos - slab_half[2] * sin,
+            0.0,
+            c.seat_height + slab_half[0] * sin - slab_half[2] * cos,
+        )
         self._env_geom(
             world,
             "seat",
@@ -207,10 +214,11 @@ class MjcfBuilder:
             type="box",
             pos=_fmt(slab_centre),
             size=_fmt(slab_half),
+            euler=_fmt((0.0, c.seat_tilt, 0.0)),
             material="furniture",
         )
-        leg_half_height = 0.5 * (c.seat_height - c.seat_thickness)
-        for fb, x in (("front", c.seat_front - half_leg), ("back", c.seat_front - c.seat_depth + half_leg)):
+        for fb, x in (("front", c.seat_front - half_leg), ("back", c.seat_back + half_leg)):
+            leg_half_height = 0.5 * (c.seat_top(x) - c.seat_thickness / cos)  # up to the slab's underside
             for side, sign in (("left", 1.0), ("right", -1.0)):
                 self._env_geom(
                     world,

@@ -6,6 +6,7 @@ toward the wall and out of the chair. Dimensions in metres, friction coefficient
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
@@ -46,10 +47,11 @@ class ChairConfig:
     """A rigid chair behind the robot: a seat slab on four legs and optional armrests (bars on posts).
 
     Attributes:
-        seat_height: height of the seat's top face (m).
+        seat_height: height of the seat's top face at its front edge (m).
         seat_thickness: thickness of the seat slab (m); below it the chair is open but for its legs.
         seat_front: x of the seat's front edge (m), < 0 (behind the feet).
-        seat_depth: extent of the seat along -x from its front edge (m).
+        seat_tilt: forward tilt of the seat (rad, front edge lower, the top rising toward the back).
+        seat_depth: extent of the seat from its front edge, backward along its top face (m).
         seat_width: extent along y (m), centred on y = 0.
         armrests: whether there are armrests.
         armrest_height: height of the armrests' top face above the floor (m).
@@ -62,6 +64,7 @@ class ChairConfig:
     seat_height: float = 0.45
     seat_thickness: float = 0.05
     seat_front: float = -0.1
+    seat_tilt: float = 0.0
     seat_depth: float = 0.4
     seat_width: float = 0.7
     armrests: bool = True
@@ -70,6 +73,15 @@ class ChairConfig:
     armrest_width: float = 0.06
     armrest_front: float = -0.05
     armrest_length: float = 0.4
+
+    @property
+    def seat_back(self) -> float:
+        """x of the seat's back edge (m)."""
+        return self.seat_front - self.seat_depth * math.cos(self.seat_tilt)
+
+    def seat_top(self, x: float) -> float:
+        """Height of the seat's top face above the line x (m, world)."""
+        return self.seat_height + (self.seat_front - x) * math.tan(self.seat_tilt)
 
     def __post_init__(self) -> None:
         _positive(
@@ -87,6 +99,8 @@ class ChairConfig:
         )
         if self.seat_front >= 0.0:
             raise SceneError(f"scene.chair.seat_front must be < 0 (behind the feet), got {self.seat_front}")
+        if not 0.0 <= self.seat_tilt < 0.8:
+            raise SceneError(f"scene.chair.seat_tilt must be in [0, 0.8) rad, got {self.seat_tilt}")
         if self.seat_thickness >= self.seat_height:
             raise SceneError("scene.chair.seat_thickness must be below seat_height")
         if self.armrests and self.armrest_spacing <= self.armrest_width:
