@@ -114,24 +114,25 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     )
 
 
-def initial_posture(robot: RobotModel, s: Scenario) -> PostureSolution:
-    """The scenario's initial posture by inverse kinematics (`upright.posture`)."""
+def initial_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> PostureSolution:
+    """The scenario's initial posture by inverse kinematics (`upright.posture`), on ``scene`` (`scene_of`)."""
     i = s.initial
     try:
-        if s.scene.kind == "chair":
-            z = s.scene.armrest_height + robot.spec.hands[0].radius
+        if scene.kind == "chair":
+            c = scene.chair
+            z = c.armrest_height + robot.spec.hands[0].radius
             hands = (np.array([i.hand_x, 0.5 * i.hand_spacing, z]), np.array([i.hand_x, -0.5 * i.hand_spacing, z]))
             return chair_sit_posture(
                 robot,
-                seat_height=s.scene.seat_height,
-                seat_tilt=math.radians(s.scene.seat_tilt),
-                seat_front=s.scene.seat_front,
+                seat_height=c.seat_height,
+                seat_tilt=c.seat_tilt,
+                seat_front=c.seat_front,
                 com_x=i.com_x,
                 hand_positions=hands,
             )
         return wall_lean_posture(
             robot,
-            wall_distance=s.scene.wall_distance,
+            wall_distance=scene.wall.distance,
             hand_height=i.hand_height,
             hand_spacing=i.hand_spacing,
             com_x=i.com_x,
@@ -192,7 +193,7 @@ def build(s: Scenario) -> Built:
     except SceneError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
     robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
-    posture = initial_posture(robot, s)
+    posture = initial_posture(robot, s, scene)
     if s.scene.kind == "chair":
         check_on_the_chair(robot, posture.q, s, scene.chair)
     check_static_feasibility(robot, posture.q, s)
