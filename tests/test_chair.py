@@ -1,5 +1,5 @@
 """The chair scenario's set-up: Talos sits on its thighs with its hands on the armrests, and seat-off happens
-at the switch. (The full stand-up from the chair does not succeed yet; see tests/test_standup.py.)"""
+at the switch. (The full stand-up from the chair is in tests/test_standup.py.)"""
 
 from __future__ import annotations
 

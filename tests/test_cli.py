@@ -117,3 +117,18 @@ def test_list_shows_every_scenario_with_a_line() -> None:
     lines = result.stdout.strip().splitlines()
     assert any(line.startswith("wall ") and "IV-B1" in line for line in lines)
     assert any(line.startswith("chair ") and "IV-B2" in line for line in lines)
+
+
+def test_a_directory_named_like_a_scenario_does_not_shadow_it(tmp_path: Path) -> None:
+    """`upright run chair` from a folder that holds a `chair/` directory (an earlier run's output) still loads
+    the shipped scenario: a path is read only when it is a file."""
+    (tmp_path / "chair").mkdir()
+    result = subprocess.run(
+        [sys.executable, "-c", "from upright.scenarios import load_scenario; print(load_scenario('chair').name)"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "chair"

@@ -14,17 +14,7 @@ from upright.scenarios.run import run_scenario
 pytestmark = pytest.mark.slow
 
 
-CHAIR_XFAIL = pytest.mark.xfail(
-    strict=True,
-    reason="the chair scenario does not stand up yet: the seat as a 6D contact, a push capped near 1.5 m/s^2 and a "
-    "switch with the VRP behind the heels (README, known limits)",
-)
-
-
-@pytest.fixture(
-    scope="module",
-    params=[pytest.param(n, marks=CHAIR_XFAIL) if n == "chair" else n for n in scenario_names()],
-)
+@pytest.fixture(scope="module", params=scenario_names())
 def nominal(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
     out = tmp_path_factory.mktemp(request.param)
     scenario = load_scenario(request.param)
@@ -49,16 +39,18 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep
     np.testing.assert_allclose(m.final_com[:2], 0.0, atol=0.02)
     log = result.log
-    # The push drives the CoM toward the feet: the simulated CoM accelerates backward, and at the switch it is
-    # moving back, behind where it started. (Asserted on the physics: while the arms sit at their 75 % torque
-    # bound the QP's planned CoM wrench differs from what the contacts deliver, see the README.)
+    # The push drives the CoM toward the feet (back from the wall, forward out of the chair): the simulated CoM
+    # accelerates that way, and at the switch it moves that way, past where it started. (Asserted on the
+    # physics: while the arms sit at their 75 % torque bound the QP's planned CoM wrench differs from what the
+    # contacts deliver, see the README.)
+    toward = -np.sign(scenario.initial.com_x)
     push = (log["phase"] == 1) & (log["t"] > 0.15)
-    acc = np.gradient(log["com_velocity"][:, 0], log["t"])
-    assert np.convolve(acc[push], np.ones(20) / 20, mode="valid").min() < -1.0
+    acc = toward * np.gradient(log["com_velocity"][:, 0], log["t"])
+    assert np.convolve(acc[push], np.ones(20) / 20, mode="valid").max() > 1.0
     assert m.max_com_acc_x_measured > 1.0
     k_switch = int(np.argmax(log["phase"] == 2))
-    assert log["com_velocity"][k_switch, 0] < -0.2
-    assert log["com"][k_switch, 0] < log["com"][0, 0] - 0.02
+    assert toward * log["com_velocity"][k_switch, 0] > 0.2
+    assert toward * (log["com"][k_switch, 0] - log["com"][0, 0]) > 0.02
     # (17) held at the switch tick and not before.
     k = int(np.argmax(log["phase"] == 2))
     xi, cut = log["dcm_estimate"][:, 0], log["dcm_cutoff_x"]

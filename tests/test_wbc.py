@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from upright.control.balance import BalanceController, foot_contacts, hand_contacts, quintic
+from upright.control.balance import BalanceController, foot_contacts, hand_contacts, quintic, seat_contacts
 from upright.control.contacts import ContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.model import RobotModel
-from upright.posture import wall_lean_posture
+from upright.posture import chair_sit_posture, wall_lean_posture
 from upright.run import RunLog, simulate
 from upright.sim.scene import SceneConfig, WallConfig, scene_config
 from upright.sim.simulator import Push, Simulator
@@ -169,3 +171,40 @@ def test_releases_one_hand_then_the_other(talos: RobotModel) -> None:
     assert set(log.contact_bodies[-1].split(",")) == feet  # the hands are off the wall
     assert _tilt_deg(log.q[-1]) < 10.0 and talos.com(log.q[-1])[2] > 0.8
     _check_every_tick(controller, talos, log)
+
+
+def test_a_free_base_gives_the_trunk_pitch_that_moves_a_seated_com(talos_sitting: RobotModel) -> None:
+    """On a seat, feet and thighs lock the legs: the only motions left with the torso and arms still are the
+    pelvis's pitch about the hip axis. Commanding the CoM velocity of such a motion with a free base, (3) finds
+    it exactly: every contact still, the CoM velocity reproduced, the base angular velocity recovered. With the
+    base orientation commanded still instead, the same CoM command is inconsistent."""
+    robot = talos_sitting
+    q = chair_sit_posture(robot, seat_height=0.34, com_x=-0.18).q
+    wbc = PassivityWbc(robot)
+    for contact in foot_contacts(robot, ContactConfig(0.8)) + seat_contacts(robot, ContactConfig(0.6)):
+        wbc.add_contact(contact)
+    terms = robot.update(q, np.zeros(robot.nv))
+    kin = [terms.contacts[name] for name in wbc.contacts]
+    free = wbc.free_joints(tuple(wbc.contacts))
+    # A motion that keeps every contact and free joint still: the null space of the stacked constraints.
+    select = np.zeros((len(free), robot.nv))
+    select[np.arange(len(free)), 6 + free] = 1.0
+    constraints = np.vstack([k.jacobian for k in kin] + [select])
+    _, sv, vt = np.linalg.svd(constraints)
+    assert sv[-2] > 1e-3 and np.sum(sv > 1e-8) == robot.nv - 1  # exactly one such motion
+    nu_true = 0.3 * vt[-1] / np.linalg.norm(vt[-1][3:6])
+    data = robot.model.createData()
+    jcom = pin.jacobianCenterOfMass(robot.model, data, q)
+    com_velocity = jcom @ nu_true
+    omega_true = terms.base_rotation @ nu_true[3:6]
+    reference = WbcReference.hold(terms.com, terms.base_rotation, q[7:])
+    reference = replace(reference, com_velocity=com_velocity, free_base=True)
+    nu, _, omega = wbc._commanded_motion(terms, reference, kin, free)
+    for k in kin:
+        np.testing.assert_allclose(k.jacobian @ nu, 0.0, atol=1e-8)
+    np.testing.assert_allclose(jcom @ nu, com_velocity, atol=1e-8)
+    np.testing.assert_allclose(omega, omega_true, atol=1e-8)
+    assert abs(omega_true[1]) > 0.29  # a pitch
+    held, _, _ = wbc._commanded_motion(terms, replace(reference, free_base=False), kin, free)
+    residual = max(np.abs(k.jacobian @ held).max() for k in kin) + np.abs(jcom @ held - com_velocity).max()
+    assert residual > 1e-3

@@ -24,7 +24,16 @@ the start; the push drives the CoM toward the feet, i.e. along ``-sign(x0)``.
 - **Seat** (sitting on a chair): the seat surfaces (`RobotSpec.seat`) are contacts of the WBC like the feet
   through the push, so the seat carries what the feet and hands do not; seat-off is at the switch, where
   their release ramps their normal force to zero over ``seat_release_time``. After the switch only the feet
-  may carry the robot, which is what (17) decides.
+  may carry the robot, which is what (17) decides. While the thighs sit, each leg is locked between its foot
+  and the seat, and the pelvis can only pitch about the hip axis: the CoM moves toward the feet by the
+  trunk's pitch (the sit-to-stand of people: the trunk flexes, then the seat is left). The planned upright
+  base orientation would contradict that, so until seat-off the base orientation is left free in (3)
+  (`WbcReference.free_base`) and the WBC solves for the pitch that the push's CoM command asks for (measured
+  on Talos: with the planned orientation, (3) is inconsistent and the QP's torque bounds break for 95 ticks).
+  A seat surface being released leaves (3) at once: the thighs are meant to lift.
+- **Final height**: (18) follows the DCM at the switch; from a chair, whose push barely raises the CoM, it
+  gives a crouch (0.78 m on Talos), so z_f is clipped to [standing - ``min_height_drop``, standing +
+  ``max_height_gain``].
 - **Hands** detach (the WBC's smooth release) at the switch, or earlier when an elbow comes within
   ``elbow_threshold`` of straight: the paper's 40 degrees from the straight arm, which on Talos is the elbow
   angle where the shoulder-to-hand distance is largest (``RobotSpec.elbow_straight``, -0.119 rad, not 0).
@@ -82,6 +91,7 @@ class StandUpConfig:
         max_height_gain: the final height of (18) is capped at the nominal standing CoM height plus this (m).
             (18) follows the DCM and knows nothing of the legs: in the wall run it gives 0.94 m, above Talos's
             straight-leg CoM height (0.931 m), and the knees hit their limit (and singularity) at 0 rad.
+        min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m).
         cam: gains and rate limits of the whole-body motion optimizer (10).
         cam_kd, cam_kp: K_d^l (1/s) and K_p^l (1/s^2) of (21).
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
@@ -102,6 +112,7 @@ class StandUpConfig:
     x_th_ratio: float = 0.625
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     max_height_gain: float = 0.02
+    min_height_drop: float = 0.06
     cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
     cam_kd: float = 20.0
     cam_kp: float = 100.0
@@ -171,7 +182,9 @@ class StandUp:
         self._base_rotation0 = pin.Quaternion(self.q0[3:7]).matrix()
         standing = robot.standing_configuration()
         self._standing = standing[7:]
-        self.max_height = float(robot.com(standing)[2]) + self.config.max_height_gain
+        standing_height = float(robot.com(standing)[2])
+        self.max_height = standing_height + self.config.max_height_gain
+        self.min_height = standing_height - self.config.min_height_drop
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
         (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
         self._half_width = max(-y_lo, y_hi)
@@ -345,7 +358,8 @@ class StandUp:
         self.phase = Phase.RISING
         self.events["switch"] = t
         self._switch_time = t
-        z_f = min(dcm.final_height(float(xi[2]), float(v[2]), self.alpha), self.max_height)  # (18), capped
+        z_f = dcm.final_height(float(xi[2]), float(v[2]), self.alpha)  # (18)
+        z_f = min(max(z_f, self.min_height), self.max_height)
         self.final_height = z_f
         final = (0.0, 0.0, z_f)  # v_f^x = v_f^y = 0 (III-C)
         self._plans = []
@@ -417,7 +431,9 @@ class StandUp:
             delta = self._standing[idx] - self._arm_start[hand]
             joints[idx] = self._arm_start[hand] + sa * delta
             joint_vel[idx], joint_acc[idx] = dsa * delta, ddsa * delta
-        reference = WbcReference(com, vel, acc, rot, omega, alpha_b, joints, joint_vel, joint_acc)
+        seated = any(seat in self.wbc.contacts for seat in self._seat)
+        free_base = seated and self.phase is not Phase.BALANCE
+        reference = WbcReference(com, vel, acc, rot, omega, alpha_b, joints, joint_vel, joint_acc, free_base)
         return reference, dcm.dcm(com, vel, self.b), dcm.vrp(com, acc, self.b)
 
     def _pendulum(self, x: float, xd: float, xdd: float) -> tuple[float, float, float]:

@@ -29,7 +29,9 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
    elbow's swivel without pushing on the contact.
 
 Contacts are added with `add_contact` and released with `release` (a ramp of the maximum normal force,
-contacts.py); a released contact is dropped and its chain joints join the free set.
+contacts.py); a released contact is dropped and its chain joints join the free set. A seat surface that is
+being released is left out of (3) at once (the thighs are meant to lift off the seat, not to stay), while it
+still carries its ramped force in the QP.
 """
 
 from __future__ import annotations
@@ -126,6 +128,10 @@ class WbcReference:
         base_rotation: R_b^cmd; base_angular_velocity: omega_b^cmd; base_angular_acceleration: its derivative.
         joint_positions, joint_velocities, joint_accelerations: posture of the free joints (n each; entries of
             joints in a contact chain are ignored).
+        free_base: the base orientation is not commanded: (3) solves for the base angular velocity and
+            acceleration that the CoM command, the contacts and the free joints leave, and the rotational
+            impedance of (5) is only a damper about that velocity (the three base_* fields are ignored). For a
+            robot on a seat, whose thighs and feet lock the legs: the CoM then moves by the trunk's pitch.
     """
 
     com: np.ndarray
@@ -137,6 +143,7 @@ class WbcReference:
     joint_positions: np.ndarray
     joint_velocities: np.ndarray
     joint_accelerations: np.ndarray
+    free_base: bool = False
 
     @staticmethod
     def hold(com: np.ndarray, base_rotation: np.ndarray, joint_positions: np.ndarray) -> WbcReference:
@@ -203,6 +210,7 @@ class PassivityWbc:
         self._rotations: dict[str, np.ndarray] = {}
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._seat = {s.name for s in robot.spec.seat}
 
     def chain(self, contact: str) -> np.ndarray:
         """Joint indices of a contact's chain: between the base and the contact, within its limb (a leg for a
@@ -264,19 +272,24 @@ class PassivityWbc:
         free = self.free_joints(tuple(c.name for c in contacts))
 
         # (3): commanded motion in Pinocchio's coordinates.
-        nu_cmd, nudot_cmd = self._commanded_motion(terms, reference, kin, free)
+        staying = [k for c, k in zip(contacts, kin, strict=True) if not (c.releasing and c.name in self._seat)]
+        nu_cmd, nudot_cmd, omega_cmd = self._commanded_motion(terms, reference, staying, free)
         # (6), (7): feedforward from one RNEA pass, mapped by T_c^{-T}.
         generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
         mapped = terms.from_centroidal_transpose_apply(generalized)
         w_ff_minus_g, tau_ff = mapped[:6], mapped[6:]
         # (5): CoM impedance.
         cfg = self.config
+        omega = terms.base_rotation @ terms.v[3:6]
+        if reference.free_base:
+            spring = np.zeros(3)
+        else:
+            spring = rotational_spring(terms.base_rotation, reference.base_rotation, np.asarray(cfg.base_stiffness))
         w_imp = np.concatenate(
             [
                 np.asarray(cfg.com_stiffness) * (terms.com - reference.com)
                 + np.asarray(cfg.com_damping) * (terms.com_velocity - reference.com_velocity),
-                rotational_spring(terms.base_rotation, reference.base_rotation, np.asarray(cfg.base_stiffness))
-                + np.asarray(cfg.base_damping) * (terms.base_rotation @ terms.v[3:6] - reference.base_angular_velocity),
+                spring + np.asarray(cfg.base_damping) * (omega - omega_cmd),
             ]
         )
         desired = w_ff_minus_g - w_imp
@@ -331,24 +344,32 @@ class PassivityWbc:
 
     def _commanded_motion(
         self, terms: ModelTerms, ref: WbcReference, kin: list, free: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """nu^cmd and nudot^cmd from the task-space command by (3)."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """nu^cmd, nudot^cmd and the commanded base angular velocity (world) from the task-space command by (3).
+        With ``ref.free_base`` the base angular velocity and acceleration are unknowns of (3) beside qdot."""
         n = self.robot.n_joints
-        vc = np.concatenate([ref.com_velocity, ref.base_angular_velocity])
-        ac = np.concatenate([ref.com_acceleration, ref.base_angular_acceleration])
-        if not (vc.any() or ac.any() or ref.joint_velocities[free].any() or ref.joint_accelerations[free].any()):
-            return self._zero_nv, self._zero_nv  # a still reference commands no motion
-        rows = [k.joint_jacobian for k in kin]
+        omega, alpha = ref.base_angular_velocity, ref.base_angular_acceleration
+        if ref.free_base:
+            omega = alpha = np.zeros(3)
+        vc = np.concatenate([ref.com_velocity, omega])
+        ac = np.concatenate([ref.com_acceleration, alpha])
+        still = not (vc.any() or ac.any() or ref.joint_velocities[free].any() or ref.joint_accelerations[free].any())
+        if still:
+            return self._zero_nv, self._zero_nv, omega  # a still reference commands no motion
+        k0 = 3 if ref.free_base else 0  # unknowns: (omega_b, qdot) or qdot
+        rows = [np.hstack([k.adjoint[:, 3:6], k.joint_jacobian]) if k0 else k.joint_jacobian for k in kin]
         rhs_v = [-(k.adjoint @ vc) for k in kin]
         rhs_a = [-(k.adjoint @ ac) for k in kin]
-        select = np.zeros((len(free), n))
-        select[np.arange(len(free)), free] = 1.0
+        select = np.zeros((len(free), k0 + n))
+        select[np.arange(len(free)), k0 + free] = 1.0
         rows.append(select)
         rhs_v.append(ref.joint_velocities[free])
         rhs_a.append(ref.joint_accelerations[free])
         mat = np.vstack(rows)
         rhs = np.column_stack([np.concatenate(rhs_v), np.concatenate(rhs_a)])
-        qdots = np.linalg.lstsq(mat, rhs, rcond=None)[0]
-        nu = terms.from_centroidal_apply(np.concatenate([vc, qdots[:, 0]]))
-        nudot = terms.from_centroidal_apply(np.concatenate([ac, qdots[:, 1]]))
-        return nu, nudot
+        sol = np.linalg.lstsq(mat, rhs, rcond=None)[0]
+        if k0:
+            vc[3:], ac[3:] = sol[:3, 0], sol[:3, 1]
+        nu = terms.from_centroidal_apply(np.concatenate([vc, sol[k0:, 0]]))
+        nudot = terms.from_centroidal_apply(np.concatenate([ac, sol[k0:, 1]]))
+        return nu, nudot, vc[3:].copy()

@@ -17,7 +17,7 @@ def scenario_names() -> list[str]:
 def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
     """A shipped scenario by name, or a scenario file by path, with ``KEY=VALUE`` overrides applied."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
+    if path.suffix == ".toml" or path.is_file():  # a directory named like a scenario (runs/chair) is not a file
         data = load_toml(path)
     elif name_or_path in scenario_names():
         data = load_toml(SCENARIO_DIR / f"{name_or_path}.toml")
