@@ -31,7 +31,8 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
 Contacts are added with `add_contact` and released with `release` (a ramp of the maximum normal force,
 contacts.py); a released contact is dropped and its chain joints join the free set. A seat surface that is
 being released is left out of (3) at once (the thighs are meant to lift off the seat, not to stay), while it
-still carries its ramped force in the QP.
+still carries its ramped force in the QP. Hands being released stay in (3) until they are dropped: leaving them
+out too turns the wall run into a fall (measured), their arms being free to swing once dropped.
 """
 
 from __future__ import annotations
