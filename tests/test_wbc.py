@@ -208,3 +208,40 @@ def test_a_free_base_gives_the_trunk_pitch_that_moves_a_seated_com(talos_sitting
     held, _, _ = wbc._commanded_motion(terms, replace(reference, free_base=False), kin, free)
     residual = max(np.abs(k.jacobian @ held).max() for k in kin) + np.abs(jcom @ held - com_velocity).max()
     assert residual > 1e-3
+
+
+@pytest.mark.parametrize("knee", [0.3, 0.002])
+def test_a_straight_knee_gives_a_bounded_commanded_motion(talos: RobotModel, knee: float) -> None:
+    """(3) for a vertical CoM acceleration of 1 m/s^2 on both feet. With bent knees the damped solve is the exact
+    least-squares one (the feet stay still); at 0.002 rad from straight the exact one asks the knees for more
+    than 1000 rad/s^2 and the damped one for less than 100."""
+    pose = {}
+    for side in ("left", "right"):
+        pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
+    q = talos.grounded_configuration(pose)
+    wbc = PassivityWbc(talos)
+    for contact in foot_contacts(talos, FEET):
+        wbc.add_contact(contact)
+    terms = talos.update(q, np.zeros(talos.nv))
+    kin = [terms.contacts[name] for name in wbc.contacts]
+    free = wbc.free_joints(tuple(wbc.contacts))
+    reference = replace(
+        WbcReference.hold(terms.com, terms.base_rotation, q[7:]), com_acceleration=np.array([0.0, 0.0, 1.0])
+    )
+    _, nudot, _ = wbc._commanded_motion(terms, reference, kin, free)
+    knee_index = 6 + talos.joint_index("leg_left_4_joint")
+    # The exact least squares of the same rows, as (3) states it in the paper's coordinates.
+    select = np.zeros((len(free), talos.n_joints))
+    select[np.arange(len(free)), free] = 1.0
+    mat = np.vstack([k.joint_jacobian for k in kin] + [select])
+    rhs = np.concatenate(
+        [-(k.adjoint @ np.r_[reference.com_acceleration, 0.0, 0.0, 0.0]) for k in kin] + [np.zeros(len(free))]
+    )
+    exact = np.linalg.lstsq(mat, rhs, rcond=None)[0]
+    if knee > 0.1:
+        np.testing.assert_allclose(nudot[6:], exact, atol=1e-9)
+        for k in kin:
+            np.testing.assert_allclose(k.jacobian @ nudot, 0.0, atol=1e-9)
+    else:
+        assert abs(exact[knee_index - 6]) > 1000.0
+        assert abs(nudot[knee_index]) < 100.0

@@ -35,6 +35,7 @@ import daqp
 import numpy as np
 import pinocchio as pin
 
+from upright.control.damped_least_squares import damped_lstsq
 from upright.model import ModelTerms
 
 
@@ -129,7 +130,8 @@ class CamOptimizer:
 
     def abar(self, terms: ModelTerms, contacts: list[str], free: np.ndarray) -> np.ndarray:
         """Abar of (8) on (xdot_c, omega_b, qdot_free): the CAM per unit task velocity, the joints of contact
-        chains following the contacts by (3) (minimum-norm, as the WBC's commanded motion)."""
+        chains following the contacts by (3) (minimum-norm and damped near a singularity, as the WBC's commanded
+        motion)."""
         n = terms.q.size - 7
         kin = [terms.contacts[c] for c in contacts]
         select = np.zeros((len(free), n))
@@ -142,7 +144,7 @@ class CamOptimizer:
             rhs[row : row + rows, :6] = -k.adjoint
             row += rows
         rhs[row:, 6:] = np.eye(len(free))
-        qdot_map = np.linalg.lstsq(mat, rhs, rcond=None)[0]  # qdot = qdot_map (v_c, qdot_free)
+        qdot_map = damped_lstsq(mat, rhs)  # qdot = qdot_map (v_c, qdot_free)
         a = terms.cam_matrix
         out = a[:, 6:] @ qdot_map
         out[:, :6] += a[:, :6]

@@ -5,8 +5,9 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
 1. Commanded motion (3). The task-space command is the CoM and base motion of the reference, zero velocity
    of every contact, and the reference rates of the free joints; ``(v_c, qdot)^cmd`` solves
    ``[J'; S_f] qdot = [-Ad v_c^cmd; qdot_f^cmd]`` in the least-squares sense (J' is not square with point
-   contacts), and likewise for the accelerations (the drift ``Jdot nu`` of the contacts is neglected: second
-   order in the commanded velocity).
+   contacts), damped near a singularity such as a straight knee (`damped_least_squares`), and likewise for
+   the accelerations (the drift ``Jdot nu`` of the contacts is neglected: second order in the commanded
+   velocity).
 2. Feedforward (6), (7). One recursive Newton-Euler pass at the commanded motion, mapped to the paper's
    coordinates by ``T_c^{-T}``, gives both parts at once: its first six rows are ``w_c^ff - w_g`` (gravity acts
    only on the CoM coordinates there) and its last n rows ``tau_ff``. Pinocchio evaluates the Coriolis term at
@@ -44,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.control.contacts import Contact, PointContact, SurfaceContact
+from upright.control.damped_least_squares import damped_lstsq
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
 from upright.model import ModelTerms, RobotModel
@@ -368,7 +370,7 @@ class PassivityWbc:
         rhs_a.append(ref.joint_accelerations[free])
         mat = np.vstack(rows)
         rhs = np.column_stack([np.concatenate(rhs_v), np.concatenate(rhs_a)])
-        sol = np.linalg.lstsq(mat, rhs, rcond=None)[0]
+        sol = damped_lstsq(mat, rhs)
         if k0:
             vc[3:], ac[3:] = sol[:3, 0], sol[:3, 1]
         nu = terms.from_centroidal_apply(np.concatenate([vc, sol[k0:, 0]]))

@@ -1,0 +1,47 @@
+"""The singularity-robust least squares against numpy's exact one and its closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from upright.control.damped_least_squares import damped_lstsq
+
+
+def test_equals_the_exact_least_squares_when_well_conditioned() -> None:
+    rng = np.random.default_rng(0)
+    for rows, cols in ((30, 32), (40, 32), (12, 12)):
+        a = rng.normal(size=(rows, cols))
+        b = rng.normal(size=(rows, 2))
+        assert np.linalg.svd(a, compute_uv=False).min() > 0.01
+        np.testing.assert_allclose(damped_lstsq(a, b), np.linalg.lstsq(a, b, rcond=None)[0], atol=1e-10)
+        np.testing.assert_allclose(damped_lstsq(a, b[:, 0]), np.linalg.lstsq(a, b[:, 0], rcond=None)[0], atol=1e-10)
+
+
+def test_gain_along_a_small_singular_value_is_the_closed_form_and_bounded() -> None:
+    """In the singular basis the gain is s / (s^2 + lambda^2) with lambda^2 = d^2 (1 - (s/t)^2): continuous at
+    s = t, linear (s / t^2) below it for d = t, zero at s = 0 (where the exact inverse is unbounded)."""
+    rng = np.random.default_rng(1)
+    u, _ = np.linalg.qr(rng.normal(size=(5, 5)))
+    v, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+    t, d = 0.01, 0.01
+    gains = []
+    for small in np.linspace(0.0, 0.02, 201):
+        s = np.array([2.0, 1.0, 0.5, small])
+        a = u[:, :4] @ np.diag(s) @ v.T
+        x = damped_lstsq(a, u[:, 3], t, d)  # b along the small singular direction
+        gain = float(v[:, 3] @ x)
+        lam2 = d**2 * (1 - (small / t) ** 2) if small < t else 0.0
+        expected = small / (small**2 + lam2) if small > 0 else 0.0
+        assert gain == pytest.approx(expected, abs=1e-9)
+        assert np.linalg.norm(x - gain * v[:, 3]) < 1e-9  # nothing leaks into the other directions
+        gains.append(gain)
+    small = np.linspace(0.0, 0.02, 201)
+    np.testing.assert_allclose(gains[:100], small[:100] / t**2, atol=1e-9)
+    assert gains[50] == pytest.approx(50.0)  # the exact inverse: 200
+    assert max(np.abs(np.diff(gains))) < 1.0 + 1e-6  # continuous: steps of 1e-4 in s, no jump at s = t (gain 100)
+
+
+def test_rejects_a_zero_threshold() -> None:
+    with pytest.raises(ValueError, match="> 0"):
+        damped_lstsq(np.eye(2), np.ones(2), threshold=0.0)
