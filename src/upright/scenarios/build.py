@@ -102,12 +102,12 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
         for h in robot.spec.hands
         if h.name in result.qp.wrenches
     }
+    causes = []  # every limit that the best distribution sits on: the hands' first, often the one a user set
+    if normals and max(normals.values()) >= s.contact.hand_max_normal_force - 1e-6:
+        causes.append(f"the hand normal-force limit of {s.contact.hand_max_normal_force:g} N")
     if at_limit:
-        cause = f"the torque limit (75 % of the URDF effort) of {', '.join(at_limit)}"
-    elif normals and max(normals.values()) >= s.contact.hand_max_normal_force - 1e-6:
-        cause = f"the hand normal-force limit of {s.contact.hand_max_normal_force:g} N"
-    else:
-        cause = "the friction and centre-of-pressure limits of the contacts"
+        causes.append(f"the torque limit (75 % of the URDF effort) of {', '.join(at_limit)}")
+    cause = " and ".join(causes) or "the friction and centre-of-pressure limits of the contacts"
     raise ScenarioError(
         f"{s.name}: the initial posture (CoM x = {s.initial.com_x:g} m) cannot be held at rest: it exceeds {cause} "
         f"(CoM wrench short by {np.linalg.norm(error[:3]):.0f} N, {np.linalg.norm(error[3:]):.1f} N m)"
