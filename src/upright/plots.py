@@ -1,7 +1,7 @@
 """Plots in the manner of the paper's figures, from a run's log alone.
 
 - ``fig6_com_wrench.png``: the CoM wrench along x, commanded (w_c^cmd) and realized by the QP (w_c), whole run
-  and the first 0.5 s (paper Fig. 6).
+  and the push (the first 0.5 s, or up to 0.1 s after a later switch; paper Fig. 6).
 - ``fig7_tracking.png``: CoM, DCM and VRP on x and z, measured and commanded, with the feet's support interval
   on x (paper Fig. 7).
 - ``fig8_cam.png``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -23,17 +24,22 @@ import pinocchio as pin  # noqa: E402
 from upright.metrics import Metrics  # noqa: E402
 
 
-def _events(ax: Any, metrics: Metrics) -> None:
+def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
+    """Vertical lines at the events up to time ``until``, their labels staggered so that close events stay
+    readable."""
     ev = metrics.events
-    for name, when, style in (
-        ("push", ev.push_start, ":"),
-        ("switch", ev.switch, "--"),
-        ("detach L", ev.hand_detach_left, "-."),
-        ("settled", ev.settled, ":"),
+    for row, (name, when, style) in enumerate(
+        (
+            ("push", ev.push_start, ":"),
+            ("detach L", ev.hand_detach_left, "-."),
+            ("switch", ev.switch, "--"),
+            ("settled", ev.settled, ":"),
+        )
     ):
-        if when is not None:
+        if when is not None and when <= until:
             ax.axvline(when, color="0.4", ls=style, lw=0.8)
-            ax.text(when, 1.0, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
+            y = 1.0 - 0.06 * (row % 2)
+            ax.text(when, y, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -51,17 +57,21 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     t = log["t"]
     written = []
 
+    # The right panel zooms on the push (the paper's Fig. 6b): the first 0.5 s, longer if the switch is later.
+    zoom = max(0.5, (metrics.events.switch or 0.0) + 0.1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
-    for ax, mask in zip(axes, (np.ones_like(t, bool), t <= 0.5), strict=True):
+    for ax, until in zip(axes, (math.inf, zoom), strict=True):
+        mask = t <= until
         ax.plot(t[mask], log["com_wrench_cmd"][mask, 0], color="tab:blue", label=r"$w_c^{cmd,x}$ (commanded)")
         ax.plot(t[mask], log["com_wrench"][mask, 0], color="tab:red", label=r"$w_c^x$ (QP)")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("CoM force x (N)")
         ax.grid(alpha=0.3)
-        _events(ax, metrics)
+        _events(ax, metrics, until)
     axes[0].legend(fontsize=8)
     axes[0].set_title("CoM wrench along x (cf. paper Fig. 6)")
-    axes[1].set_title("first 0.5 s")
+    axes[1].set_title(f"first {zoom:.2f} s")
+    axes[1].set_xlim(0.0, zoom)
     written.append(_save(fig, out / "fig6_com_wrench.png"))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
