@@ -29,10 +29,14 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert m.success and not m.fall, m.failure_reason
     ev = m.events
     assert ev.push_start is not None and ev.switch is not None and ev.settled is not None
-    # Events in the paper's order: push, hands detach (at the switch or before it), switch, settled.
+    # Events in the paper's order: push, hands detach, switch, settled. On the wall the arms reach the elbow
+    # threshold during the push and the hands let go before the switch (IV-B1); elsewhere they let go with it.
     assert ev.push_start < ev.switch < ev.settled <= 3.1
-    assert ev.hand_detach_left is not None and ev.hand_detach_left <= ev.switch
-    assert ev.hand_detach_right is not None and ev.hand_detach_right <= ev.switch
+    cause = "singularity" if scenario.name == "wall" else "switch"
+    assert ev.detach_cause == {"left_hand": cause, "right_hand": cause}
+    for detach in (ev.hand_detach_left, ev.hand_detach_right):
+        assert detach is not None and ev.push_start < detach <= ev.switch
+        assert (detach < ev.switch) == (cause == "singularity")
     assert m.max_torque_ratio <= 0.76
     assert m.max_foot_tilt_deg < 3.0  # the feet stay flat: no rocking onto the toes
     assert m.qp_failures == 0
@@ -102,12 +106,11 @@ def test_a_hard_backward_shove_is_a_fall(tmp_path: Path) -> None:
     assert "tilted more than 45 degrees" in (m.failure_reason or "") or "touched" in (m.failure_reason or "")
 
 
-def test_hands_detach_at_the_elbow_singularity_before_the_switch(tmp_path: Path) -> None:
-    """With the wall 1.0 m away the arms start 41 degrees from straight; the push straightens them past the 40
-    degree threshold, and the hands let go before (17) fires, the cause recorded as the singularity."""
-    scenario = load_scenario("wall", ["scene.wall_distance=1.0", "initial.com_x=0.22", "run.duration=0.4"])
-    result = run_scenario(scenario, tmp_path, video=False, plots=False)
-    ev = result.metrics.events
-    assert ev.detach_cause == {"left_hand": "singularity", "right_hand": "singularity"}
-    assert ev.push_start is not None and ev.hand_detach_left is not None and ev.hand_detach_left > ev.push_start
-    assert ev.switch is None or ev.switch > ev.hand_detach_left
+def test_with_the_wall_near_the_bent_arms_let_go_at_the_switch(tmp_path: Path) -> None:
+    """The nominal wall lets the arms straighten to the 40 degree threshold before (17) fires (asserted in
+    `test_every_scenario_stands_up`). With the wall at 0.7 m and the hands at 1.1 m the arms start 76 degrees
+    from straight and bend further while the trunk pitches: the hands let go at the switch instead."""
+    overrides = ["scene.wall_distance=0.7", "initial.hand_height=1.1", "initial.com_x=0.27", "run.duration=0.9"]
+    ev = run_scenario(load_scenario("wall", overrides), tmp_path, video=False, plots=False).metrics.events
+    assert ev.detach_cause == {"left_hand": "switch", "right_hand": "switch"}
+    assert ev.switch is not None and ev.hand_detach_left == ev.hand_detach_right == ev.switch

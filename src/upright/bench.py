@@ -48,9 +48,9 @@ class BenchResult:
 
 
 def run_bench(ticks: int = 5000, robot_name: str = "talos") -> BenchResult:
-    """Hold Talos leaning on a wall with both hands (the `wall` scenario's set-up with the CoM 0.18 m ahead of
-    the feet) for ``ticks`` ticks, with the WBC alone (no standing-up command)."""
-    built = build(load_scenario("wall", ["initial.com_x=0.18", f"robot.name={robot_name}"]))
+    """Hold Talos leaning on a wall with both hands (the `wall` scenario's initial posture) for ``ticks``
+    ticks, with the WBC alone (no standing-up command)."""
+    built = build(load_scenario("wall", [f"robot.name={robot_name}"]))
     robot, q0, sim, wbc = built.robot, built.q0, built.sim, built.controller.wbc
     state = sim.state
     reference = WbcReference.hold(robot.com(q0), pin.Quaternion(q0[3:7]).matrix(), q0[7:])
