@@ -376,7 +376,7 @@ class StandUp:
             if hand in self.wbc.contacts and hand not in self._released_at:
                 self._release(hand, t, terms, "switch")
         for seat in self._seat:
-            self.wbc.release(seat, t, self.config.seat_release_time)
+            self.wbc.release(seat, t, self.config.seat_release_time, lift=True)  # the thighs are to lift
         if self._seat:
             self.events["seat_off"] = t
 

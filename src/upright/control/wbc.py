@@ -30,10 +30,11 @@ Per tick, in the paper's coordinates ``xdot = (v_c, qdot)`` with ``v_c = (xdot_c
    elbow's swivel without pushing on the contact.
 
 Contacts are added with `add_contact` and released with `release` (a ramp of the maximum normal force,
-contacts.py); a released contact is dropped and its chain joints join the free set. A seat surface that is
-being released is left out of (3) at once (the thighs are meant to lift off the seat, not to stay), while it
-still carries its ramped force in the QP. Hands being released stay in (3) until they are dropped: leaving them
-out too turns the wall run into a fall (measured), their arms being free to swing once dropped.
+contacts.py); a released contact is dropped and its chain joints join the free set. A release with
+``lift=True`` leaves (3) at once, while the contact still carries its ramped force in the QP: the strategy asks
+it for a seat surface, whose thigh is meant to lift off the seat, not to stay. Others (the hands) stay in (3)
+until they are dropped: leaving the hands out too turns the wall run into a fall (measured), their arms being
+free to swing once dropped.
 """
 
 from __future__ import annotations
@@ -213,7 +214,7 @@ class PassivityWbc:
         self._rotations: dict[str, np.ndarray] = {}
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
-        self._seat = {s.name for s in robot.spec.seat}
+        self._lifting: set[str] = set()  # contacts being released that have left (3)
 
     def chain(self, contact: str) -> np.ndarray:
         """Joint indices of a contact's chain: between the base and the contact, within its limb (a leg for a
@@ -251,9 +252,11 @@ class PassivityWbc:
         if isinstance(contact, SurfaceContact) != (contact.size == 6):
             raise WbcError(f"contact {contact.name!r} has an inconsistent type")
         self.contacts[contact.name] = contact
+        self._lifting.discard(contact.name)
 
-    def release(self, name: str, t: float, duration: float | None = None) -> None:
-        """Start releasing contact ``name`` at time ``t`` over ``duration`` (default: config.release_time)."""
+    def release(self, name: str, t: float, duration: float | None = None, *, lift: bool = False) -> None:
+        """Start releasing contact ``name`` at time ``t`` over ``duration`` (default: config.release_time);
+        with ``lift`` the contact leaves (3) at once (its body is to move away while its force ramps down)."""
         if name not in self.contacts:
             raise WbcError(f"contact {name!r} is not active")
         contact = self.contacts[name]
@@ -261,6 +264,8 @@ class PassivityWbc:
         if self._last is not None and name in self._last.qp.wrenches:
             normal = contact.normal_force(self._last.qp.wrenches[name], self._rotations[name])
         contact.release(t, self.config.release_time if duration is None else duration, normal)
+        if lift:
+            self._lifting.add(name)
 
     # -- per tick ----------------------------------------------------------------------------------------
     def command(self, terms: ModelTerms, reference: WbcReference, t: float) -> WbcResult:
@@ -269,13 +274,14 @@ class PassivityWbc:
         active = self.active_contact_names(t)
         for name in [n for n in self.contacts if n not in active]:
             del self.contacts[name]
+            self._lifting.discard(name)
         contacts = list(self.contacts.values())
         kin = [terms.contacts[c.name] for c in contacts]
         n = robot.n_joints
         free = self.free_joints(tuple(c.name for c in contacts))
 
         # (3): commanded motion in Pinocchio's coordinates.
-        staying = [k for c, k in zip(contacts, kin, strict=True) if not (c.releasing and c.name in self._seat)]
+        staying = [k for c, k in zip(contacts, kin, strict=True) if c.name not in self._lifting]
         nu_cmd, nudot_cmd, omega_cmd = self._commanded_motion(terms, reference, staying, free)
         # (6), (7): feedforward from one RNEA pass, mapped by T_c^{-T}.
         generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
