@@ -60,8 +60,15 @@ def test_every_scenario_stands_up(nominal) -> None:
     xi, cut = log["dcm_estimate"][:, 0], log["dcm_cutoff_x"]
     assert (cut[k] - xi[k]) * cut[k] > 0.0
     assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
-    for name in ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"):
+    # The plots named after the paper's figures they reproduce (the scenario's [figures]).
+    names = {
+        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
+        "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png"),
+        "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
+    }[scenario.name]
+    for name in names:
         assert (out / name).stat().st_size > 10_000  # a drawn figure
+    assert {p.name for p in out.glob("*.png")} == set(names)
     written = json.loads((out / "metrics.json").read_text())
     assert written["success"] is True and set(written["events"]) >= {"push_start", "switch", "settled", "detach_cause"}
 

@@ -1,16 +1,21 @@
 """Plots in the manner of the paper's figures, from a run's log alone.
 
-- ``fig6_com_wrench.png``: the CoM wrench along x, commanded (w_c^cmd) and realized by the QP (w_c), whole run
-  and the push (the first 0.5 s, or up to 0.1 s after a later switch; paper Fig. 6).
-- ``fig7_tracking.png``: CoM, DCM and VRP on x and z, measured and commanded, with the feet's support interval
-  on x (paper Fig. 7).
-- ``fig8_cam.png``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
-- ``fig9_waist_arm.png``: waist pitch and the right arm's joints, planned, commanded and measured (paper Fig. 9).
+Each file is ``fig<label>_<plot>.png``, the label being the paper's figure that the plot reproduces (given by
+the scenario's ``[figures]``: the wall simulation's Figs. 6-9 by default, the chair's 11a-b, the hardware
+experiment's 13-15); ``<plot>.png`` when the label is empty.
+
+- ``com_wrench``: the CoM wrench along x, commanded (w_c^cmd) and realized by the QP (w_c), whole run and the
+  push (the first 0.5 s, or up to 0.1 s after a later switch; paper Fig. 6).
+- ``tracking``: CoM, DCM and VRP on x and z, measured and commanded, with the feet's support interval on x
+  (paper Fig. 7).
+- ``cam``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
+- ``waist_arm``: waist pitch and the right arm's joints, commanded and measured (paper Fig. 9).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +47,20 @@ def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
             ax.text(when, y, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
 
 
+PAPER_FIGURES = {"com_wrench": "6", "tracking": "7", "cam": "8", "waist_arm": "9"}
+"""The default labels: the paper's wall simulation."""
+
+
+def _file(out: Path, plot: str, labels: Mapping[str, str]) -> Path:
+    label = labels.get(plot, "")
+    return out / (f"fig{label}_{plot}.png" if label else f"{plot}.png")
+
+
+def _cf(plot: str, labels: Mapping[str, str]) -> str:
+    label = labels.get(plot, "")
+    return f" (cf. paper Fig. {label})" if label else ""
+
+
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -53,7 +72,14 @@ def _pitch(rotations: np.ndarray) -> np.ndarray:
     return np.array([pin.rpy.matrixToRpy(r)[1] for r in rotations])
 
 
-def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, out: Path) -> list[Path]:
+def write_plots(
+    log: dict[str, np.ndarray],
+    metrics: Metrics,
+    controller: Any,
+    out: Path,
+    labels: Mapping[str, str] = PAPER_FIGURES,
+) -> list[Path]:
+    """Write the four plots of the module docstring into ``out``; ``labels`` maps each plot to its paper figure."""
     t = log["t"]
     written = []
 
@@ -69,10 +95,10 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
         ax.grid(alpha=0.3)
         _events(ax, metrics, until)
     axes[0].legend(fontsize=8)
-    axes[0].set_title("CoM wrench along x (cf. paper Fig. 6)")
+    axes[0].set_title("CoM wrench along x" + _cf("com_wrench", labels))
     axes[1].set_title(f"first {zoom:.2f} s")
     axes[1].set_xlim(0.0, zoom)
-    written.append(_save(fig, out / "fig6_com_wrench.png"))
+    written.append(_save(fig, _file(out, "com_wrench", labels)))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for ax, axis, label in ((axes[0], 0, "x"), (axes[1], 2, "z")):
@@ -88,9 +114,9 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     axes[0].axhspan(-controller.x_cor, controller.x_cor, color="gold", alpha=0.15, label="feet (±x_cor)")
     axes[0].plot(t, log["dcm_cutoff_x"], color="0.5", lw=0.8, label=r"$\xi_{cutoff}^x$")
     axes[0].legend(fontsize=8, ncol=3)
-    axes[0].set_title("CoM, DCM and VRP: solid measured, dashed commanded (cf. paper Fig. 7)")
+    axes[0].set_title("CoM, DCM and VRP: solid measured, dashed commanded" + _cf("tracking", labels))
     axes[1].set_xlabel("t (s)")
-    written.append(_save(fig, out / "fig7_tracking.png"))
+    written.append(_save(fig, _file(out, "tracking", labels)))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     axes[0].plot(t, log["cam_ref"][:, 1], color="tab:red", label=r"$l_{c,y}^{ref}$")
@@ -98,14 +124,14 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
     axes[0].plot(t, log["cam"][:, 1], color="0.4", lw=0.8, label="measured")
     axes[0].set_ylabel(r"$l_{c,y}$ (kg m²/s)")
     axes[0].legend(fontsize=8)
-    axes[0].set_title("Centroidal angular momentum (cf. paper Fig. 8)")
+    axes[0].set_title("Centroidal angular momentum" + _cf("cam", labels))
     axes[1].plot(t, log["tau_y_ref"], color="tab:purple")
     axes[1].set_ylabel(r"$\tau_y^{ref}$ (N m)")
     axes[1].set_xlabel("t (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
         _events(ax, metrics)
-    written.append(_save(fig, out / "fig8_cam.png"))
+    written.append(_save(fig, _file(out, "cam", labels)))
 
     robot = controller.robot
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
@@ -132,6 +158,6 @@ def write_plots(log: dict[str, np.ndarray], metrics: Metrics, controller: Any, o
         _events(ax, metrics)
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
-    fig.suptitle("Waist and right-arm motion (cf. paper Fig. 9)")
-    written.append(_save(fig, out / "fig9_waist_arm.png"))
+    fig.suptitle("Waist and right-arm motion" + _cf("waist_arm", labels))
+    written.append(_save(fig, _file(out, "waist_arm", labels)))
     return written

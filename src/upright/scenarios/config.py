@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 import types
 import typing
@@ -112,6 +113,18 @@ class SensorsSection:
 
 
 @dataclass(frozen=True)
+class FiguresSection:
+    """Which of the paper's figures each plot reproduces: the label goes into the file name
+    (``fig<label>_<plot>.png``, just ``<plot>.png`` when empty) and the title. The wall simulation's are
+    Figs. 6-9; the chair's Fig. 11 (a: wrench, b: tracking); the hardware experiment's Figs. 13-15."""
+
+    com_wrench: str = "6"
+    tracking: str = "7"
+    cam: str = "8"
+    waist_arm: str = "9"
+
+
+@dataclass(frozen=True)
 class RunSection:
     """``duration`` of the run (s) and the noise ``seed``."""
 
@@ -132,6 +145,7 @@ class Scenario:
     strategy: StrategySection = field(default_factory=StrategySection)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorsSection = field(default_factory=SensorsSection)
+    figures: FiguresSection = field(default_factory=FiguresSection)
     run: RunSection = field(default_factory=RunSection)
 
     def __post_init__(self) -> None:
@@ -170,6 +184,10 @@ class Scenario:
             ("sensors.base_noise", 0 <= self.sensors.base_noise <= 0.1),
             ("sensors.base_velocity_noise", 0 <= self.sensors.base_velocity_noise <= 1.0),
             ("sensors.delay_ticks", 0 <= self.sensors.delay_ticks <= 100),
+            *(
+                (f"figures.{f.name}", re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is not None)
+                for f in dataclasses.fields(self.figures)
+            ),
             ("run.duration", 0 < self.run.duration <= 60),
             ("run.seed", self.run.seed >= 0),
         ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -198,7 +199,7 @@ def run_scenario(
     if plots:
         from upright.plots import write_plots
 
-        written += write_plots(log, metrics, controller, out)
+        written += write_plots(log, metrics, controller, out, dataclasses.asdict(scenario.figures))
     return ScenarioResult(metrics, log, written)
 
 
