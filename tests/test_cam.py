@@ -106,3 +106,20 @@ def test_optimizer_meets_eq9_and_keeps_the_posture_when_asked_nothing(talos: Rob
     np.testing.assert_allclose(sol.arm_velocities, 0.0, atol=1e-9)
     np.testing.assert_allclose(sol.base_rotation, rot, atol=1e-12)
     np.testing.assert_allclose(sol.arm_positions, q[7:][arms], atol=1e-12)
+
+
+def test_an_adopted_waist_is_where_the_next_solve_starts(talos: RobotModel, standing) -> None:
+    """adopt_waist replaces the optimizer's waist state (x_a^opt): the next step integrates its rate from the
+    adopted orientation, not from the one it had integrated itself (StandUp adopts the measured base while (3)
+    leaves the base free on a seat)."""
+    q, terms, free, active = standing
+    arms = _arms(talos)
+    rot = pin.Quaternion(q[3:7]).matrix()
+    opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper)
+    pitched = pin.exp3(np.array([0.0, 0.4, 0.0])) @ rot
+    opt.adopt_waist(pitched)
+    dt = 1e-3
+    zeros = np.zeros(talos.n_joints)
+    sol = opt.solve(terms, active, free, arms[:0], np.zeros(3), np.zeros(3), rot, np.zeros(3), q[7:], zeros, dt)
+    np.testing.assert_allclose(sol.base_rotation, pin.exp3(sol.base_angular_velocity * dt) @ pitched, atol=1e-12)
+    assert np.linalg.norm(pin.log3(sol.base_rotation.T @ pitched)) < 0.01  # one step from the adopted waist

@@ -21,7 +21,8 @@ def chair():
 
 def test_at_rest_only_the_feet_thighs_and_hands_touch_the_chair_and_floor(chair) -> None:
     """In MuJoCo, at the solved posture, every robot-environment contact is a sole on the floor, a thigh's seat
-    surface on the seat or a hand on its armrest, and nothing penetrates more than 1 mm."""
+    surface on the seat or a hand on its armrest, nothing penetrates more than 1 mm, and the soles and seat
+    surfaces touch."""
     sim = chair.sim
     m, d = sim.model, sim.data
     mujoco.mj_forward(m, d)
@@ -40,7 +41,12 @@ def test_at_rest_only_the_feet_thighs_and_hands_touch_the_chair_and_floor(chair)
         pairs.add(names)
         assert c.dist > -1e-3, names
     assert pairs <= allowed
-    assert {("seat", "left_thigh"), ("seat", "right_thigh"), ("floor", "left_foot"), ("floor", "right_foot")} <= pairs
+    # Each sole and seat surface touches its support, within 0.1 mm (MuJoCo lists a contact only once the
+    # distance is not positive, which an exact touch leaves to rounding).
+    for env, body in (("seat", "left_thigh"), ("seat", "right_thigh"), ("floor", "left_foot"), ("floor", "right_foot")):
+        g1, g2 = m.geom(env).id, m.geom(body).id
+        distance = mujoco.mj_geomDistance(m, d, g1, g2, 0.01, None)
+        assert -1e-3 < distance < 1e-4, (env, body, distance)
 
 
 def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path) -> None:

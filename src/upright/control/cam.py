@@ -218,6 +218,11 @@ class CamOptimizer:
             relaxed,
         )
 
+    def adopt_waist(self, base_rotation: np.ndarray) -> None:
+        """Set the waist orientation of x_a^opt to ``base_rotation`` (world): while something else decides the
+        waist (a free base in (3)), the optimizer resumes from where it is."""
+        self.rotation = np.array(base_rotation, dtype=float)
+
     def adopt_arms(self, joint_positions: np.ndarray, joints: np.ndarray) -> None:
         """Start the given arm joints of x_a^opt from ``joint_positions`` (their value when they join)."""
         for j in joints:

@@ -304,6 +304,11 @@ class StandUp:
         regime of the CAM reference into a torque spike), so the WBC follows them by its impedance."""
         active = self.wbc.active_contact_names(t)
         free = self.wbc.free_joints(active)
+        if planned.free_base:
+            # The WBC ignores the base orientation command while the thighs sit: (3) gives the trunk the pitch
+            # that the CoM command asks for. The optimizer's waist state follows the measured base, so that it
+            # does not integrate a pitch nobody executes and then command it at seat-off.
+            self.cam_optimizer.adopt_waist(terms.base_rotation)
         adjusted = []
         for hand in self._hands:
             if hand not in active:
