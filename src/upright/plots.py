@@ -147,10 +147,15 @@ def write_plots(
             continue
         i = robot.joint_index(joint)
         commanded = np.degrees(log["joint_cmd"][:, i])
+        # While the hand is a contact (pushing, or in its release ramp) the arm is a contact chain and the WBC
+        # uses no joint command for it: shown from the first tick after the detachment without hand wrench.
         detach = metrics.events.hand_detach_right
-        # While the hand pushes, the arm is a contact chain: the WBC has no joint command for it.
-        commanded = np.where(t >= (detach if detach is not None else np.inf), commanded, np.nan)
-        ax.plot(t, commanded, color="tab:red", label="commanded (after the hand lets go)")
+        hand = log.get("contact_wrench_right_hand")
+        free = t >= (detach if detach is not None else np.inf)
+        if hand is not None:
+            free &= np.cumsum(free & ~np.any(hand != 0.0, axis=1)) > 0
+        commanded = np.where(free, commanded, np.nan)
+        ax.plot(t, commanded, color="tab:red", label="commanded (once the hand is off)")
         ax.plot(t, np.degrees(log["q"][:, 7 + i]), color="tab:blue", label="measured")
         ax.set_ylabel(f"{joint} (deg)")
     for ax in axes.flat:
