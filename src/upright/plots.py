@@ -1,8 +1,8 @@
 """Plots in the manner of the paper's figures, from a run's log alone.
 
 Each file is ``fig<label>_<plot>.png``, the label being the paper's figure that the plot reproduces (given by
-the scenario's ``[figures]``: the wall simulation's Figs. 6-9 by default, the chair's 11a-b, the hardware
-experiment's 13-15); ``<plot>.png`` when the label is empty.
+the scenario's ``[figures]``: the wall simulation's Figs. 6-9, the chair's 11a-b, the hardware experiment's
+13-15); ``<plot>.png`` when the label is empty.
 
 - ``com_wrench``: the CoM wrench along x, commanded (w_c^cmd) and realized by the QP (w_c), whole run and the
   push (the first 0.5 s, or up to 0.1 s after a later switch; paper Fig. 6).
@@ -47,10 +47,6 @@ def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
             ax.text(when, y, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
 
 
-PAPER_FIGURES = {"com_wrench": "6", "tracking": "7", "cam": "8", "waist_arm": "9"}
-"""The default labels: the paper's wall simulation."""
-
-
 def _file(out: Path, plot: str, labels: Mapping[str, str]) -> Path:
     label = labels.get(plot, "")
     return out / (f"fig{label}_{plot}.png" if label else f"{plot}.png")
@@ -77,9 +73,10 @@ def write_plots(
     metrics: Metrics,
     controller: Any,
     out: Path,
-    labels: Mapping[str, str] = PAPER_FIGURES,
+    labels: Mapping[str, str],
 ) -> list[Path]:
-    """Write the four plots of the module docstring into ``out``; ``labels`` maps each plot to its paper figure."""
+    """Write the four plots of the module docstring into ``out``; ``labels`` maps each plot to its paper figure
+    (a scenario's ``[figures]``, `upright.scenarios.config.FiguresSection`)."""
     t = log["t"]
     written = []
 
