@@ -33,17 +33,15 @@ def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
     """Vertical lines at the events up to time ``until``, their labels staggered so that close events stay
     readable."""
     ev = metrics.events
-    for row, (name, when, style) in enumerate(
-        (
-            ("push", ev.push_start, ":"),
-            ("detach L", ev.hand_detach_left, "-."),
-            ("switch", ev.switch, "--"),
-            ("settled", ev.settled, ":"),
-        )
+    for row, name, when, style in (  # the label rows: detach, switch and settled can be close, push is early
+        (0, "push", ev.push_start, ":"),
+        (1, "detach L", ev.hand_detach_left, "-."),
+        (2, "switch", ev.switch, "--"),
+        (0, "settled", ev.settled, ":"),
     ):
         if when is not None and when <= until:
             ax.axvline(when, color="0.4", ls=style, lw=0.8)
-            y = 1.0 - 0.06 * (row % 2)
+            y = 1.0 - 0.06 * row
             ax.text(when, y, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
 
 
