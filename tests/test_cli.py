@@ -99,7 +99,10 @@ def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
     _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration is out of range")
     _one_line_error(_upright("run", "wall", "--set", "disturbance.push_force=[1, 2]"), "list of 3 numbers")
     _one_line_error(_upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
-    _one_line_error(_upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam is out of range")
+    _one_line_error(_upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam must be up to 8 lowercase")
+    _one_line_error(
+        _upright("run", "wall", "--set", "initial.com_x=0.16"), "out of the arms' reach: bring the wall nearer"
+    )
     no_display = {"DISPLAY": "", "WAYLAND_DISPLAY": ""}
     _one_line_error(_upright("run", "wall", "--view", env=no_display), "--view needs a display")
     _one_line_error(_upright("run", str(tmp_path / "missing.toml")), "scenario file not found")

@@ -36,7 +36,12 @@ DAQP_DEPENDENT_ROWS = -6  # DAQP's exit flag for linearly dependent equality con
 
 
 class PostureError(UprightError):
-    """The inverse kinematics did not reach its targets."""
+    """The inverse kinematics did not reach its targets; ``task`` names the one that missed most (a contact
+    frame, ``com``, or a frame's ``... tilt``), None when not known."""
+
+    def __init__(self, message: str, task: str | None = None) -> None:
+        super().__init__(message)
+        self.task = task
 
 
 @dataclass(frozen=True)
@@ -243,7 +248,9 @@ def _solved(robot: RobotModel, targets: PostureTargets, start: np.ndarray, what:
     solution = solve_posture(robot, targets, start)
     if not solution.converged:
         worst = max(solution.residuals, key=lambda k: solution.residuals[k])
-        raise PostureError(f"{what}: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm")
+        raise PostureError(
+            f"{what}: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm", task=worst
+        )
     return solution
 
 

@@ -138,7 +138,10 @@ def initial_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> Postu
             com_x=i.com_x,
         )
     except PostureError as exc:
-        raise ScenarioError(f"{s.name}: {exc}") from None
+        hint = ""
+        if scene.kind == "wall" and exc.task in {h.name for h in robot.spec.hands}:
+            hint = " (out of the arms' reach: bring the wall nearer with scene.wall_distance, or the CoM toward it)"
+        raise ScenarioError(f"{s.name}: {exc}{hint}") from None
 
 
 def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:

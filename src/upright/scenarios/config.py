@@ -184,16 +184,17 @@ class Scenario:
             ("sensors.base_noise", 0 <= self.sensors.base_noise <= 0.1),
             ("sensors.base_velocity_noise", 0 <= self.sensors.base_velocity_noise <= 1.0),
             ("sensors.delay_ticks", 0 <= self.sensors.delay_ticks <= 100),
-            *(
-                (f"figures.{f.name}", re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is not None)
-                for f in dataclasses.fields(self.figures)
-            ),
             ("run.duration", 0 < self.run.duration <= 60),
             ("run.seed", self.run.seed >= 0),
         ]
         for key, ok in checks:
             if not ok:
                 raise ScenarioError(f"{self.name}: {key} is out of range")
+        for f in dataclasses.fields(self.figures):
+            if re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is None:
+                raise ScenarioError(
+                    f"{self.name}: figures.{f.name} must be up to 8 lowercase letters and digits (a file name part)"
+                )
 
 
 def _type_name(tp: Any) -> str:
