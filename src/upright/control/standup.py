@@ -30,7 +30,9 @@ the start; the push drives the CoM toward the feet, i.e. along ``-sign(x0)``.
   base orientation would contradict that, so until seat-off the base orientation is left free in (3)
   (`WbcReference.free_base`) and the WBC solves for the pitch that the push's CoM command asks for (measured
   on Talos: with the planned orientation, (3) is inconsistent and the QP's torque bounds break for 95 ticks).
-  A seat surface being released leaves (3) at once: the thighs are meant to lift.
+  A seat surface being released leaves (3) at once: the thighs are meant to lift. While the base is free
+  the CAM optimizer's waist state follows the measured base, so that the optimizer takes the waist over at
+  seat-off from where the trunk is (integrating its own, unexecuted pitch made the trunk dive to 38 degrees).
 - **Final height**: (18) follows the DCM at the switch; from a chair, whose push barely raises the CoM, it
   gives a crouch (0.78 m on Talos), so z_f is clipped to [standing - ``min_height_drop``, standing +
   ``max_height_gain``].
