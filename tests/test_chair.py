@@ -66,8 +66,14 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
     [
         ("initial.hand_x=0.0", r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)"),
         ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
+        # The sitting posture's shoulders are at their limit already: a higher seat cannot be reached, and the
+        # refusal names the joints that the solver left at their limits.
+        (
+            "scene.seat_height=0.36",
+            r"no sitting posture .* misses its target by .*at their joint limits: arm_left_1_joint",
+        ),
     ],
 )
-def test_hands_or_thighs_off_the_chair_are_refused(override: str, message: str) -> None:
+def test_hands_or_thighs_off_the_chair_or_out_of_reach_are_refused(override: str, message: str) -> None:
     with pytest.raises(ScenarioError, match=message):
         build(load_scenario("chair", [override]))

@@ -31,6 +31,7 @@ from upright.errors import UprightError
 from upright.model import RobotModel
 
 UP = np.array([0.0, 0.0, 1.0])
+LIMIT_MARGIN = 0.02  # rad kept from each joint limit
 LSQ_DAMPING = 1e-4  # Levenberg-Marquardt damping of the least-squares step on dependent rows
 DAQP_DEPENDENT_ROWS = -6  # DAQP's exit flag for linearly dependent equality constraints
 
@@ -114,7 +115,7 @@ def solve_posture(
     iterations: int = 300,
     tolerance: float = 1e-6,
     damping: float = 1e-6,
-    limit_margin: float = 0.02,
+    limit_margin: float = LIMIT_MARGIN,
 ) -> PostureSolution:
     """Solve the posture of the module docstring from ``q_init``."""
     model, data = robot.model, robot.model.createData()
@@ -248,8 +249,18 @@ def _solved(robot: RobotModel, targets: PostureTargets, start: np.ndarray, what:
     solution = solve_posture(robot, targets, start)
     if not solution.converged:
         worst = max(solution.residuals, key=lambda k: solution.residuals[k])
+        joints = solution.q[7:]
+        margin = LIMIT_MARGIN + 1e-6
+        at_limit = [
+            name
+            for name, q, lo, hi in zip(
+                robot.joint_names, joints, robot.position_lower, robot.position_upper, strict=True
+            )
+            if q <= lo + margin or q >= hi - margin
+        ]
+        limits = f" (at their joint limits: {', '.join(at_limit)})" if at_limit else ""
         raise PostureError(
-            f"{what}: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm", task=worst
+            f"{what}: {worst} misses its target by {solution.residuals[worst] * 1000:.1f} mm{limits}", task=worst
         )
     return solution
 
