@@ -6,6 +6,9 @@
     upright bench [--ticks N] [--json]           time the controller tick on the two-hand wall lean
     upright list                                 the shipped scenarios
     upright run SCENARIO [--out DIR] [--set KEY=VALUE]... [--no-video] [--view]   stand up, write outputs
+    upright sweep SCENARIO [--grid KEY=START:STOP:N]... [--random PROFILE] [--trials N] [--set KEY=VALUE]...
+                  [--workers K | --ray ADDRESS] [--out DIR] [--resume | --overwrite]   maps and campaigns
+    upright sweep --profiles                     the randomization profiles
 
 A user mistake prints one line ``upright: error: ...`` and exits with status 2; no traceback.
 """
@@ -57,6 +60,35 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-video", action="store_true", help="do not render the video")
     run.add_argument("--no-plots", action="store_true", help="do not draw the plots")
     run.add_argument("--view", action="store_true", help="watch the run in MuJoCo's viewer (needs a display)")
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a scenario over a grid and/or randomized trials: success rates, feasibility map",
+        description="Run many trials of a scenario (each one `upright run` without video or plots) over a grid "
+        "of keys and/or draws of a randomization profile; write trials.parquet, summary.json and map.png.",
+    )
+    sweep.add_argument("scenario", metavar="SCENARIO", nargs="?", help="a name from `upright list`, or a .toml file")
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=START:STOP:N",
+        help="sweep a key over N evenly spaced values, both ends included (up to 3 keys: a Cartesian grid)",
+    )
+    sweep.add_argument("--random", metavar="PROFILE", default=None, help="draw each trial from a profile (--profiles)")
+    sweep.add_argument("--trials", type=int, default=1, help="trials per grid cell (default: 1)")
+    sweep.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="as for `upright run`"
+    )
+    sweep.add_argument("--seed", type=int, default=0, help="the sweep seed; each trial's seed derives from it")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, help="local processes (default: the machine's cores)")
+    where.add_argument("--ray", metavar="ADDRESS", default=None, help="run on a Ray cluster (host:port or auto)")
+    sweep.add_argument("--out", type=Path, default=None, help="output folder (default: sweeps/SCENARIO)")
+    again = sweep.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="run only the trials not yet in --out")
+    again.add_argument("--overwrite", action="store_true", help="replace the sweep in --out")
+    sweep.add_argument("--profiles", action="store_true", help="list the shipped randomization profiles and exit")
 
     bench = sub.add_parser("bench", help="time each stage of the controller tick (two-hand wall lean)")
     bench.add_argument("--ticks", type=int, default=5000, help="control ticks to time (default: 5000)")
@@ -112,6 +144,56 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for path in result.written:
         print(f"  wrote {path}")
     return 0 if m.success else 1
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import os
+
+    from upright.sweep.engine import Progress, run_sweep
+    from upright.sweep.plan import SweepSpec
+    from upright.sweep.report import print_profiles, print_report, print_start
+
+    if args.profiles:
+        print_profiles()
+        return 0
+    if args.scenario is None:
+        raise UprightError("sweep: give a SCENARIO (a name from `upright list` or a .toml file), or --profiles")
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if args.ray is None and not 1 <= workers <= 512:
+        raise UprightError(f"--workers must be from 1 to 512, got {workers}")
+    spec = SweepSpec(
+        scenario=args.scenario,
+        grid=tuple(args.grid),
+        profile=args.random,
+        trials=args.trials,
+        sets=tuple(args.overrides),
+        seed=args.seed,
+    )
+    name = Path(args.scenario).stem
+    out: Path = args.out or Path("sweeps") / name
+    progress: list[Progress] = []
+
+    def on_start(plan: object, todo: int) -> None:
+        print_start(plan, todo, out, "Ray " + args.ray if args.ray else f"{workers} local workers")
+        progress.append(Progress(len(plan.trials), len(plan.trials) - todo))  # type: ignore[attr-defined]
+
+    try:
+        result = run_sweep(
+            spec,
+            out,
+            workers=workers,
+            ray_address=args.ray,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            on_row=lambda row: progress[0].update(row),
+            on_start=on_start,
+        )
+    except KeyboardInterrupt:
+        done = progress[0].done if progress else 0
+        print(f"\nupright: interrupted; {done} finished trials kept in {out}; --resume runs the rest", file=sys.stderr)
+        return 130
+    print_report(result)
+    return 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -232,9 +314,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_list()
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
     except UprightError as exc:
         print(f"upright: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("\nupright: interrupted", file=sys.stderr)
+        return 130
     raise AssertionError(args.command)  # argparse guarantees a known command
 
 

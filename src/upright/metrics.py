@@ -8,6 +8,13 @@ tilts more than 45 degrees; or the CoM drops below half the standing CoM height;
 the CoM's and the DCM's horizontal positions lie inside the support polygon of the soles shrunk by x_off; base
 roll and pitch <= 10 degrees; CoM height >= 0.85 x the standing CoM height; and at the end the CoM speed is
 <= 0.05 m/s. ``settled`` is the earliest time from which all of that holds.
+
+**Category** of a failed run, one of `CATEGORIES`, from the first fall criterion met (`fell_forward`,
+`fell_backward`, `fell_sideways`: the base tilted past 45 degrees or the CoM dropped, in the direction of the
+CoM from the support polygon's centre at that tick, +x forward; `body_touched`: a body other than the feet
+touched, `touched` names it; `diverged`: the state became NaN/Inf), else `never_switched` (no fall, the rising
+phase never began) or `not_settled` (it switched but did not stand still upright by the deadline). A sweep adds
+`diverged` and `controller_error` for runs that raise. Every verdict is judged on the simulator's true state.
 """
 
 from __future__ import annotations
@@ -22,6 +29,16 @@ SETTLE_DEADLINE = 3.1  # s
 MAX_TILT_STANDING = 10.0  # deg
 MAX_TILT_FALL = 45.0  # deg
 RELEASE_GRACE = 0.3  # s a released hand or seat surface may still touch while it lets go
+CATEGORIES = (
+    "fell_forward",
+    "fell_backward",
+    "fell_sideways",
+    "body_touched",
+    "never_switched",
+    "not_settled",
+    "diverged",
+    "controller_error",
+)
 
 
 @dataclass(frozen=True)
@@ -42,6 +59,8 @@ class Metrics:
     success: bool
     fall: bool
     failure_reason: str | None
+    category: str | None
+    touched: list[str]
     events: Events
     peak_com_wrench_x: float
     max_com_acc_x: float
@@ -66,6 +85,10 @@ class SupportPolygon:
     x: tuple[float, float]
     y: tuple[float, float]
 
+    @property
+    def centre(self) -> np.ndarray:
+        return np.array([0.5 * (self.x[0] + self.x[1]), 0.5 * (self.y[0] + self.y[1])])
+
     def contains(self, xy: np.ndarray) -> np.ndarray:
         xy = np.atleast_2d(xy)
         return (xy[:, 0] >= self.x[0]) & (xy[:, 0] <= self.x[1]) & (xy[:, 1] >= self.y[0]) & (xy[:, 1] <= self.y[1])
@@ -89,6 +112,15 @@ def tilt_degrees(q: np.ndarray) -> np.ndarray:
         r = pin.Quaternion(row[6], row[3], row[4], row[5]).matrix()
         out[i] = math.degrees(math.acos(max(-1.0, min(1.0, r[2, 2]))))
     return out
+
+
+def fall_direction(offset_xy: np.ndarray) -> str:
+    """``fell_forward`` (+x), ``fell_backward`` or ``fell_sideways``: the larger horizontal component of the
+    CoM's offset (m) from the support polygon's centre."""
+    dx, dy = float(offset_xy[0]), float(offset_xy[1])
+    if abs(dy) > abs(dx):
+        return "fell_sideways"
+    return "fell_forward" if dx >= 0.0 else "fell_backward"
 
 
 def evaluate(
@@ -126,20 +158,24 @@ def evaluate(
 
     reason = None
     fall_at = None
+    category = None
+    touched: list[str] = []
     checks = [
-        (~finite, "the state became NaN or Inf"),
-        (~allowed_arr, "a body other than the feet touched the environment"),
-        (tilt > MAX_TILT_FALL, "the base tilted more than 45 degrees"),
-        (com[:, 2] < 0.5 * standing_com_height, "the CoM dropped below half the standing height"),
+        (~finite, "the state became NaN or Inf", "diverged"),
+        (~allowed_arr, "a body other than the feet touched the environment", "body_touched"),
+        (tilt > MAX_TILT_FALL, "the base tilted more than 45 degrees", "fell"),
+        (com[:, 2] < 0.5 * standing_com_height, "the CoM dropped below half the standing height", "fell"),
     ]
-    for mask, why in checks:
+    for mask, why, kind in checks:
         if mask.any():
             k = int(np.argmax(mask))
             if fall_at is None or k < fall_at:
-                fall_at, reason = k, f"{why} at t = {t[k]:.2f} s"
-                if why.startswith("a body"):
-                    extra = sorted(touching[k] - allowed_bodies(k))
-                    reason += f" ({', '.join(extra)})"
+                fall_at, reason, category = k, f"{why} at t = {t[k]:.2f} s", kind
+                if kind == "body_touched":
+                    touched = sorted(touching[k] - allowed_bodies(k))
+                    reason += f" ({', '.join(touched)})"
+    if category == "fell" and fall_at is not None:
+        category = fall_direction(com[fall_at, :2] - support.centre)
     fall = fall_at is not None
     good = (
         only_feet
@@ -163,6 +199,8 @@ def evaluate(
             reason = f"it settled at {settled:.2f} s, after the {SETTLE_DEADLINE} s deadline"
         else:
             reason = f"the CoM still moves at {final_speed:.3f} m/s at the end"
+    if not success and category is None:
+        category = "never_switched" if events.switch is None else "not_settled"
     ev = Events(
         events.push_start,
         events.hand_detach_left,
@@ -176,6 +214,8 @@ def evaluate(
         success=success,
         fall=fall,
         failure_reason=reason,
+        category=category,
+        touched=touched,
         events=ev,
         peak_com_wrench_x=float(np.max(np.abs(com_wrench_x))) if n else 0.0,
         max_com_acc_x=float(np.max(np.abs(com_wrench_x)) / mass) if n else 0.0,

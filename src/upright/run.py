@@ -32,7 +32,8 @@ class RunLog:
 
     Attributes:
         t: time (s) at the start of the tick.
-        q, v: measured state fed to the controller (Pinocchio convention).
+        q, v: the simulator's true state (Pinocchio convention): what every verdict is judged on.
+        q_measured, v_measured: the state the controller was fed (noise and delay of the sensors applied).
         tau: joint torques sent (N m).
         com: CoM of the true state (m, world).
         contact_bodies: per tick, the robot bodies touching the environment, sorted, joined by ``,``.
@@ -42,6 +43,8 @@ class RunLog:
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
+    q_measured: np.ndarray
+    v_measured: np.ndarray
     tau: np.ndarray
     com: np.ndarray
     contact_bodies: tuple[str, ...]
@@ -53,6 +56,8 @@ class RunLog:
             t=self.t,
             q=self.q,
             v=self.v,
+            q_measured=self.q_measured,
+            v_measured=self.v_measured,
             tau=self.tau,
             com=self.com,
             contact_bodies=np.array(self.contact_bodies),
@@ -72,6 +77,8 @@ def simulate(
     t = np.empty(n)
     q = np.empty((n, robot.nq))
     v = np.empty((n, robot.nv))
+    q_meas = np.empty((n, robot.nq))
+    v_meas = np.empty((n, robot.nv))
     tau = np.empty((n, robot.n_joints))
     com = np.empty((n, 3))
     bodies: list[str] = []
@@ -81,10 +88,21 @@ def simulate(
         measured = sim.measure()
         terms = robot.update(measured.q, measured.v)
         cmd = controller.command(terms, measured.t)
-        t[k], q[k], v[k], tau[k] = sim.t, measured.q, measured.v, cmd.tau
+        t[k], q[k], v[k], tau[k] = sim.t, true_state.q, true_state.v, cmd.tau
+        q_meas[k], v_meas[k] = measured.q, measured.v
         com[k] = robot.com(true_state.q)
         bodies.append(",".join(sorted(sim.touching_bodies())))
         if on_tick is not None:
             on_tick()
         true_state = sim.step(cmd.tau)
-    return RunLog(t=t, q=q, v=v, tau=tau, com=com, contact_bodies=tuple(bodies), wall_time=time.perf_counter() - start)
+    return RunLog(
+        t=t,
+        q=q,
+        v=v,
+        q_measured=q_meas,
+        v_measured=v_meas,
+        tau=tau,
+        com=com,
+        contact_bodies=tuple(bodies),
+        wall_time=time.perf_counter() - start,
+    )

@@ -16,7 +16,7 @@ from upright.errors import SceneError
 from upright.model import RobotModel
 from upright.posture import PostureError, PostureSolution, chair_sit_posture, wall_lean_posture
 from upright.robots import get_robot_spec
-from upright.scenarios.config import Scenario, ScenarioError
+from upright.scenarios.config import InfeasibleStart, Scenario, ScenarioError
 from upright.sim.mjcf import CHAIR_LEG, PhysicsConfig
 from upright.sim.scene import ChairConfig, SceneConfig, WallConfig
 from upright.sim.simulator import Push, SensorConfig, Simulator
@@ -108,7 +108,7 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     if at_limit:
         causes.append(f"the torque limit (75 % of the URDF effort) of {', '.join(at_limit)}")
     cause = " and ".join(causes) or "the friction and centre-of-pressure limits of the contacts"
-    raise ScenarioError(
+    raise InfeasibleStart(
         f"{s.name}: the initial posture (CoM x = {s.initial.com_x:g} m) cannot be held at rest: it exceeds {cause} "
         f"(CoM wrench short by {np.linalg.norm(error[:3]):.0f} N, {np.linalg.norm(error[3:]):.1f} N m)"
     )
@@ -141,7 +141,7 @@ def initial_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> Postu
         hint = ""
         if scene.kind == "wall" and exc.task in {h.name for h in robot.spec.hands}:
             hint = " (out of the arms' reach: bring the wall nearer with scene.wall_distance, or the CoM toward it)"
-        raise ScenarioError(f"{s.name}: {exc}{hint}") from None
+        raise InfeasibleStart(f"{s.name}: {exc}{hint}") from None
 
 
 def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
@@ -152,7 +152,7 @@ def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: Ch
         placement = robot.frame_placement(q0, seat.name)
         xs = [(placement * np.array([x, y, 0.0]))[0] for x, y in seat.corners]
         if min(xs) < back or max(xs) > front:
-            raise ScenarioError(
+            raise InfeasibleStart(
                 f"{s.name}: the thigh {seat.name!r} reaches x from {min(xs):.3f} to {max(xs):.3f} m, beyond the seat "
                 f"(x from {back:g} to {front:g} m); move scene.seat_front"
             )
@@ -215,8 +215,12 @@ def build(s: Scenario) -> Built:
         delay_ticks=n.delay_ticks,
         seed=s.run.seed,
     )
-    sim = Simulator(
-        robot, scene, physics=PhysicsConfig(mass_scale=s.robot.sim_mass_scale), sensors=sensors, pushes=pushes
+    physics = PhysicsConfig(
+        mass_scale=s.robot.sim_mass_scale,
+        link_mass_spread=s.robot.sim_link_mass_spread,
+        link_com_spread=s.robot.sim_link_com_spread,
+        perturbation_seed=s.run.seed,
     )
+    sim = Simulator(robot, scene, physics=physics, sensors=sensors, pushes=pushes)
     sim.reset(posture.q)
     return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s))

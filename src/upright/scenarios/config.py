@@ -24,13 +24,23 @@ class ScenarioError(UprightError):
     """A scenario name, file, key or value is wrong."""
 
 
+class InfeasibleStart(ScenarioError):
+    """The scenario's initial posture was refused: no posture reaches its targets, or the torque, friction or
+    hand-force limits cannot hold it at rest. A sweep records such a trial as ``refused``, not as a failure."""
+
+
 @dataclass(frozen=True)
 class RobotSection:
     """``name``: robot registry name; ``sim_mass_scale``: factor on the simulated masses only (the controller
-    keeps the nominal model)."""
+    keeps the nominal model); ``sim_link_mass_spread``: each simulated link's mass and inertia further scaled by
+    its own factor drawn from [1 - spread, 1 + spread]; ``sim_link_com_spread`` (m): each simulated link's CoM
+    shifted by its own vector, each component drawn from [-spread, spread]. Both draws are seeded by
+    ``run.seed``; the controller never sees them."""
 
     name: str = "talos"
     sim_mass_scale: float = 1.0
+    sim_link_mass_spread: float = 0.0
+    sim_link_com_spread: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -151,6 +161,8 @@ class Scenario:
     def __post_init__(self) -> None:
         checks = [
             ("robot.sim_mass_scale", self.robot.sim_mass_scale > 0),
+            ("robot.sim_link_mass_spread", 0 <= self.robot.sim_link_mass_spread <= 0.5),
+            ("robot.sim_link_com_spread", 0 <= self.robot.sim_link_com_spread <= 0.05),
             ("scene.kind", self.scene.kind in ("wall", "chair", "floor")),
             ("scene.wall_distance", self.scene.wall_distance > 0),
             ("scene.seat_height", 0.1 < self.scene.seat_height < 1.0),
@@ -268,6 +280,20 @@ def parse_override(text: str) -> tuple[list[str], Any]:
             raise ScenarioError(f"--set {text!r}: no value") from None
         value = raw  # a bare word is a string (e.g. --set scene.kind=chair)
     return path, value
+
+
+def field_type(dotted: str) -> Any:
+    """The type of a scenario key (``initial.com_x`` -> float); `ScenarioError` for a key that is no field."""
+    node: Any = Scenario
+    parts = dotted.split(".")
+    for i, part in enumerate(parts):
+        hints = typing.get_type_hints(node) if dataclasses.is_dataclass(node) else {}
+        if part not in hints or (i < len(parts) - 1 and not dataclasses.is_dataclass(hints[part])):
+            raise ScenarioError(f"unknown key {dotted!r}")
+        node = hints[part]
+    if dataclasses.is_dataclass(node):
+        raise ScenarioError(f"{dotted!r} is a section, not a key")
+    return node
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:

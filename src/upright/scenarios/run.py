@@ -18,7 +18,7 @@ from upright.control.standup import PHASE_CODES, StandUp
 from upright.control.wrench_qp import QpStatus
 from upright.metrics import Events, Metrics, SupportPolygon, evaluate
 from upright.model import ModelTerms, RobotModel
-from upright.run import simulate
+from upright.run import RunLog, simulate
 from upright.scenarios.build import Built, build
 from upright.scenarios.config import Scenario, ScenarioError
 
@@ -37,35 +37,46 @@ def _largest_sole_tilt(robot: RobotModel, terms: ModelTerms) -> float:
     return max(math.degrees(math.acos(min(1.0, terms.contacts[s.name].rotation[2, 2]))) for s in robot.spec.soles)
 
 
-def _log_arrays(
-    built: Built,
-    controller: StandUp,
-    run_t: np.ndarray,
-    run_q: np.ndarray,
-    run_v: np.ndarray,
-    run_tau: np.ndarray,
-    run_com: np.ndarray,
-) -> dict[str, np.ndarray]:
-    ticks = controller.ticks
-    robot = built.robot
-    com_vel = np.empty((len(ticks), 3))
-    cam = np.empty((len(ticks), 3))
-    foot_tilt = np.empty(len(ticks))
-    for k, (q, v) in enumerate(zip(run_q, run_v, strict=True)):
-        terms = robot.update(q, v)
+def _derived(robot: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row of (q, v): the CoM velocity (m/s), the CAM (N m s) and the larger sole tilt (deg)."""
+    com_vel = np.empty((len(q), 3))
+    cam = np.empty((len(q), 3))
+    foot_tilt = np.empty(len(q))
+    for k, (qk, vk) in enumerate(zip(q, v, strict=True)):
+        terms = robot.update(qk, vk)
         com_vel[k], cam[k] = terms.com_velocity, terms.centroidal_momentum[3:]
         foot_tilt[k] = _largest_sole_tilt(robot, terms)
+    return com_vel, cam, foot_tilt
+
+
+def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.ndarray]:
+    """The arrays of log.npz. ``q``, ``v``, ``com``, ``com_velocity``, ``dcm``, ``cam`` and ``foot_tilt_deg``
+    are the simulator's truth; ``*_measured`` the same quantities from what the controller was fed (sensor
+    noise and delay); the controller's own estimates and references are named after them (``dcm_estimate``)."""
+    ticks = controller.ticks
+    robot = built.robot
+    com_vel, cam, foot_tilt = _derived(robot, run.q, run.v)
     b = controller.b
+    if np.array_equal(run.q, run.q_measured) and np.array_equal(run.v, run.v_measured):
+        com_meas, com_vel_meas = run.com, com_vel
+    else:
+        com_meas = np.array([robot.com(qk) for qk in run.q_measured])
+        com_vel_meas = _derived(robot, run.q_measured, run.v_measured)[0]
     log = {
-        "t": run_t,
+        "t": run.t,
         "phase": np.array([PHASE_CODES[tk.phase] for tk in ticks]),
-        "q": run_q,
-        "v": run_v,
-        "tau": run_tau,
-        "com": run_com,
+        "q": run.q,
+        "v": run.v,
+        "q_measured": run.q_measured,
+        "v_measured": run.v_measured,
+        "tau": run.tau,
+        "com": run.com,
         "com_velocity": com_vel,
+        "com_measured": com_meas,
+        "com_velocity_measured": com_vel_meas,
         "com_ref": np.array([tk.reference.com for tk in ticks]),
-        "dcm": run_com + b * com_vel,
+        "dcm": run.com + b * com_vel,
+        "dcm_measured": com_meas + b * com_vel_meas,
         "dcm_estimate": np.array([tk.dcm for tk in ticks]),
         "dcm_ref": np.array([tk.dcm_reference for tk in ticks]),
         "vrp": np.array([tk.vrp for tk in ticks]),
@@ -87,6 +98,56 @@ def _log_arrays(
         size = robot.contact_size(name)
         log[f"contact_wrench_{name}"] = np.array([tk.wbc.qp.wrenches.get(name, np.zeros(size)) for tk in ticks])
     return log
+
+
+def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: float) -> Metrics:
+    """The run's metrics, judged on the simulator's true state (`upright.metrics`)."""
+    robot, sim, controller = built.robot, built.sim, built.controller
+    feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
+    ev = controller.events
+    supports = {sim.body_of_contact(h.name): controller.release_time(h.name) for h in robot.spec.hands}
+    if built.scenario.scene.kind == "chair":  # the thighs, and the pelvis above them, sit until seat-off
+        for c in robot.spec.seat:
+            supports[sim.body_of_contact(c.name)] = supports[sim.base_body] = controller.release_time(c.name)
+    events = Events(
+        ev["push_start"],
+        ev["hand_detach_left"],
+        ev["hand_detach_right"],
+        ev["seat_off"],
+        dict(controller.detach_cause),
+        ev["switch"],
+        ev["settled"],
+    )
+    standing_height = float(robot.com(robot.standing_configuration())[2])
+    return evaluate(
+        t=run.t,
+        q=run.q,
+        com=run.com,
+        com_velocity=log["com_velocity"],
+        dcm_xy=log["dcm"][:, :2],
+        contact_bodies=run.contact_bodies,
+        feet=feet,
+        supports=supports,
+        support=SupportPolygon(*robot.support_box(controller.x_off)),
+        standing_com_height=standing_height,
+        events=events,
+        com_wrench_x=log["com_wrench"][:, 0],
+        mass=robot.mass,
+        torque_ratio=np.abs(run.tau) / robot.effort_limit,
+        foot_tilt_deg=log["foot_tilt_deg"],
+        qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
+        wall_time=wall_time,
+    )
+
+
+def record(built: Built, *, on_tick: Callable[[], None] | None = None) -> tuple[dict[str, np.ndarray], Metrics]:
+    """Simulate a built scenario for its duration; return the arrays of log.npz and the metrics. This is the
+    whole of a run but its files: `run_scenario` and a sweep's trial both call it."""
+    start = time.perf_counter()
+    run = simulate(built.sim, built.robot, built.controller, built.scenario.run.duration, on_tick=on_tick)
+    wall_time = time.perf_counter() - start
+    log = _log_arrays(built, built.controller, run)
+    return log, _evaluate(built, run, log, wall_time)
 
 
 def run_scenario(
@@ -140,49 +201,9 @@ def run_scenario(
             progress(built.sim.t, duration)
         tick += 1
 
-    start = time.perf_counter()
-    run = simulate(built.sim, built.robot, controller, duration, on_tick=on_tick)
-    wall_time = time.perf_counter() - start
+    log, metrics = record(built, on_tick=on_tick)
     if viewer is not None:
         viewer.close()
-    log = _log_arrays(built, controller, run.t, run.q, run.v, run.tau, run.com)
-    robot = built.robot
-    sim = built.sim
-    feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
-    ev = controller.events
-    supports = {sim.body_of_contact(h.name): controller.release_time(h.name) for h in robot.spec.hands}
-    if built.scenario.scene.kind == "chair":  # the thighs, and the pelvis above them, sit until seat-off
-        for c in robot.spec.seat:
-            supports[sim.body_of_contact(c.name)] = supports[sim.base_body] = controller.release_time(c.name)
-    events = Events(
-        ev["push_start"],
-        ev["hand_detach_left"],
-        ev["hand_detach_right"],
-        ev["seat_off"],
-        dict(controller.detach_cause),
-        ev["switch"],
-        ev["settled"],
-    )
-    standing_height = float(robot.com(robot.standing_configuration())[2])
-    metrics = evaluate(
-        t=run.t,
-        q=run.q,
-        com=run.com,
-        com_velocity=log["com_velocity"],
-        dcm_xy=log["dcm"][:, :2],
-        contact_bodies=run.contact_bodies,
-        feet=feet,
-        supports=supports,
-        support=SupportPolygon(*built.robot.support_box(controller.x_off)),
-        standing_com_height=standing_height,
-        events=events,
-        com_wrench_x=log["com_wrench"][:, 0],
-        mass=robot.mass,
-        torque_ratio=np.abs(run.tau) / robot.effort_limit,
-        foot_tilt_deg=log["foot_tilt_deg"],
-        qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
-        wall_time=wall_time,
-    )
     written = [out / "metrics.json", out / "log.npz"]
     (out / "metrics.json").write_text(json.dumps(metrics.as_json(), indent=2) + "\n")
     np.savez_compressed(out / "log.npz", **log)  # type: ignore[arg-type]

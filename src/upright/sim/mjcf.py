@@ -59,6 +59,12 @@ class PhysicsConfig:
         joint_friction_scale: factor on the URDF's joint damping and Coulomb friction (0 removes them).
         mass_scale: factor on every simulated body's mass and inertia; the control model keeps the nominal
             values, so this is a model error the controller must cope with.
+        link_mass_spread: each body's mass and inertia are further scaled by its own factor, drawn uniformly
+            from [1 - spread, 1 + spread] (a model error that also moves the whole-body CoM).
+        link_com_spread: each body's CoM is shifted by its own vector (m, body frame), each component drawn
+            uniformly from [-spread, spread]; the rotational inertia about the CoM is kept.
+        perturbation_seed: seeds both draws (bodies in the order of the Pinocchio joints), so a perturbed model
+            is a pure function of the config.
     """
 
     timestep: float = 0.001
@@ -66,6 +72,9 @@ class PhysicsConfig:
     solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
     joint_friction_scale: float = 1.0
     mass_scale: float = 1.0
+    link_mass_spread: float = 0.0
+    link_com_spread: float = 0.0
+    perturbation_seed: int = 0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.timestep <= 0.001):
@@ -74,6 +83,15 @@ class PhysicsConfig:
             raise SimulationError("physics.solref time constant must be at least twice the timestep")
         if self.joint_friction_scale < 0.0 or self.mass_scale <= 0.0:
             raise SimulationError("physics.joint_friction_scale must be >= 0 and mass_scale > 0")
+        if not (0.0 <= self.link_mass_spread < 1.0 and self.link_com_spread >= 0.0):
+            raise SimulationError("physics.link_mass_spread must be in [0, 1) and link_com_spread >= 0")
+
+    def link_perturbations(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The factors on the masses (n,) and the CoM shifts (n, 3) (m) of ``n`` bodies, drawn from the seed."""
+        rng = np.random.default_rng(self.perturbation_seed)
+        factors = rng.uniform(1.0 - self.link_mass_spread, 1.0 + self.link_mass_spread, n)
+        shifts = rng.uniform(-self.link_com_spread, self.link_com_spread, (n, 3))
+        return factors, shifts
 
 
 def _fmt(values: Any) -> str:
@@ -268,7 +286,7 @@ class MjcfBuilder:
     def _write_robot(self, world: ET.Element) -> None:
         robot = self.robot
         model = robot.model
-        scale = self.physics.mass_scale
+        factors, shifts = self.physics.link_perturbations(model.njoints - 1)
         for jid in range(1, model.njoints):
             parent = world if jid == 1 else self._bodies[model.parents[jid]]
             body = ET.SubElement(parent, "body", name=self.body_name(jid))
@@ -280,11 +298,12 @@ class MjcfBuilder:
                 _set_pose(body, model.jointPlacements[jid])
                 self._write_hinge(body, jid)
             inertia = model.inertias[jid]
+            scale = self.physics.mass_scale * factors[jid - 1]
             ic = inertia.inertia * scale
             ET.SubElement(
                 body,
                 "inertial",
-                pos=_fmt(inertia.lever),
+                pos=_fmt(inertia.lever + shifts[jid - 1]),
                 mass=f"{inertia.mass * scale:.9g}",
                 fullinertia=_fmt([ic[0, 0], ic[1, 1], ic[2, 2], ic[0, 1], ic[0, 2], ic[1, 2]]),
             )
