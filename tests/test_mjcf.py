@@ -132,3 +132,26 @@ def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
         scene_config("ramp")
     with pytest.raises(SceneError, match="unknown scene key"):
         scene_config("wall", wall_distance=0.5)
+
+
+def test_link_perturbation_is_seeded_bounded_and_per_link(talos: RobotModel) -> None:
+    scene = scene_config("floor")
+    nominal = build_mjcf(talos, scene)
+    assert build_mjcf(talos, scene, PhysicsConfig(perturbation_seed=5)) == nominal  # no spread: the URDF's values
+    config = PhysicsConfig(link_mass_spread=0.05, link_com_spread=0.01, perturbation_seed=3)
+    xml = build_mjcf(talos, scene, config)
+    assert xml == build_mjcf(talos, scene, config)
+    assert xml != build_mjcf(
+        talos, scene, PhysicsConfig(link_mass_spread=0.05, link_com_spread=0.01, perturbation_seed=4)
+    )
+    m0, m1 = mujoco.MjModel.from_xml_string(nominal), mujoco.MjModel.from_xml_string(xml)
+    heavy = m0.body_mass > 1e-6
+    ratio = m1.body_mass[heavy] / m0.body_mass[heavy]
+    assert 0.95 <= ratio.min() and ratio.max() <= 1.05
+    assert ratio.std() > 0.015  # each link its own factor (uniform on +-5 %: std 2.9 %)
+    np.testing.assert_allclose(m1.body_inertia[heavy], m0.body_inertia[heavy] * ratio[:, None], rtol=1e-6)
+    shift = np.abs(m1.body_ipos - m0.body_ipos)[heavy]
+    assert shift.max() <= 0.01 + 1e-9 and shift.max() > 0.008
+    assert abs(m1.body_mass.sum() / m0.body_mass.sum() - 1.0) < 0.05
+    with pytest.raises(SimulationError, match="link_mass_spread"):
+        PhysicsConfig(link_mass_spread=1.0)

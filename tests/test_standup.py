@@ -121,3 +121,20 @@ def test_with_the_wall_near_the_bent_arms_let_go_at_the_switch(tmp_path: Path) -
     ev = run_scenario(load_scenario("wall", overrides), tmp_path, video=False, plots=False).metrics.events
     assert ev.detach_cause == {"left_hand": "switch", "right_hand": "switch"}
     assert ev.switch is not None and ev.hand_detach_left == ev.hand_detach_right == ev.switch
+
+
+def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Path) -> None:
+    """With noisy, delayed sensors, log.npz keeps the truth in q, v, com, dcm and what the controller saw in
+    *_measured; far from the edge (wall-50n) the verdict does not depend on the noise seed."""
+    noisy = ["run.duration=2.0", "sensors.joint_position_noise=0.001", "sensors.joint_velocity_noise=0.01",
+             "sensors.delay_ticks=2"]  # fmt: skip
+    verdicts = []
+    for seed in (1, 2):
+        result = run_scenario(load_scenario("wall-50n", [*noisy, f"run.seed={seed}"]), tmp_path / str(seed),
+                              video=False, plots=False)  # fmt: skip
+        log = result.log
+        assert np.abs(log["q"][:, 7:] - log["q_measured"][:, 7:]).max() > 1e-3  # the controller saw noise
+        np.testing.assert_allclose(log["q_measured"][10:, :3], log["q"][8:-2, :3], atol=1e-12)  # 2 ticks late
+        assert np.abs(log["dcm"] - log["dcm_measured"]).max() > 1e-4
+        verdicts.append((result.metrics.success, result.metrics.category))
+    assert verdicts == [(True, None), (True, None)]

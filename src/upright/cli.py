@@ -150,7 +150,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import os
 
     from upright.sweep.engine import Progress, run_sweep
-    from upright.sweep.plan import SweepSpec
+    from upright.sweep.plan import Plan, SweepSpec
     from upright.sweep.report import print_profiles, print_report, print_start
 
     if args.profiles:
@@ -173,9 +173,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("sweeps") / name
     progress: list[Progress] = []
 
-    def on_start(plan: object, todo: int) -> None:
+    def on_start(plan: Plan, todo: int) -> None:
         print_start(plan, todo, out, "Ray " + args.ray if args.ray else f"{workers} local workers")
-        progress.append(Progress(len(plan.trials), len(plan.trials) - todo))  # type: ignore[attr-defined]
+        progress.append(Progress(len(plan.trials), len(plan.trials) - todo))
 
     try:
         result = run_sweep(

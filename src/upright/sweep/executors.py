@@ -3,6 +3,7 @@ Both yield each trial's row as it finishes; the rows are the same, whichever ran
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
@@ -50,7 +51,7 @@ def run_on_ray(scenario: str, trials: Sequence[Trial], address: str) -> Iterator
             address=address,
             runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)},
             log_to_driver=False,
-            logging_level="ERROR",
+            logging_level=logging.ERROR,
         )
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise UprightError(f"--ray {address}: cannot connect to a Ray cluster ({str(exc).splitlines()[0]})") from None

@@ -61,8 +61,7 @@ def _panel(
                 text += f"\n+{c['refused']} ref."
             ax.text(x, y, text, ha="center", va="center", fontsize=8)
     if default[0] is not None and default[1] is not None:
-        ax.plot(default[0], default[1], marker="*", ms=16, mfc="none", mec="black", mew=1.5, label="default")
-        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        ax.plot(default[0], default[1], marker="*", ms=16, mfc="none", mec="black", mew=1.5)
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])
     return image
@@ -110,17 +109,18 @@ def write_map(summary: dict[str, Any], out: Path) -> Path | None:
     default = [g.get("default") for g in grid]
     cells = {tuple(float(v) for v in c["values"]): c for c in summary["cells"]}
     title = f"{summary['scenario']}: {summary['overall']['successes']}/{summary['overall']['run']} stand up"
+    if len(keys) > 1:
+        title += " (star: the scenario's default; hatched: start refused)"
     if summary.get("profile"):
         title += f" (profile {summary['profile']}, {summary['trials_per_cell']} per cell)"
     if len(keys) == 1:
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         _line(ax, keys[0], values[0], cells, default[0])
-        axes = [ax]
     else:
-        panels = values[2] if len(keys) == 3 else [None]
-        fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels) + 1.0, 4.6), squeeze=False)
-        axes = list(axes[0])
-        image = None
+        panels: list[float | None] = list(values[2]) if len(keys) == 3 else [None]
+        fig, grid = plt.subplots(1, len(panels), figsize=(5.6 * len(panels) + 1.0, 4.6), squeeze=False)
+        axes = list(grid[0])
+        image: Any = None
         for ax, third in zip(axes, panels, strict=True):
             fixed = () if third is None else (third,)
             mark = default if third is None or third == default[2] else [None, None]
