@@ -190,8 +190,11 @@ def test_sweep_command_line_errors_are_one_line(tmp_path: Path) -> None:
         (("wall", "--trials", "0"), "--trials must be from 1"),
         (("nowhere",), "unknown scenario 'nowhere'"),
         ((), "give a SCENARIO"),
+        (("wall", "--ray", "127.0.0.1:1"), "no Ray head answers there"),
+        (("wall", "--ray", "nohost"), "expected HOST:PORT"),
     ]:
         _one_line_error(_upright("sweep", *args, "--out", out), pattern)
+    assert not Path(out).exists()  # a refused sweep leaves nothing behind
     listing = _upright("sweep", "--profiles")
     assert listing.returncode == 0 and "lab" in listing.stdout and "wide" in listing.stdout
 

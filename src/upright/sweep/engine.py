@@ -20,7 +20,7 @@ from typing import Any
 
 from upright import __version__
 from upright.sweep import store
-from upright.sweep.executors import run_on_pool, run_on_ray
+from upright.sweep.executors import connect_ray, run_on_pool, run_on_ray
 from upright.sweep.map import write_map
 from upright.sweep.plan import Plan, SweepSpec, make_plan
 from upright.sweep.stats import summarize
@@ -107,6 +107,8 @@ def run_sweep(
     ``resume`` runs only the trials not yet in ``out/trials.parquet``. On Ctrl-C the rows that finished are
     kept and the summary is written with ``complete: false`` before `KeyboardInterrupt` propagates."""
     plan = make_plan(spec)
+    if ray_address is not None:
+        connect_ray(ray_address)  # before the directory is touched: a wrong address leaves nothing behind
     with store.locked(out):
         existing = store.prepare(out, spec.as_json(), resume=resume, overwrite=overwrite)
         done = {int(r["trial"]) for r in existing}
@@ -116,7 +118,7 @@ def run_sweep(
             on_start(plan, len(todo))
         source: Iterator[dict[str, Any]]
         if ray_address is not None:
-            source = run_on_ray(spec.scenario, todo, ray_address)
+            source = run_on_ray(spec.scenario, todo)
         else:
             source = run_on_pool(spec.scenario, todo, workers)
         complete = False

@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import socket
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
@@ -38,13 +39,22 @@ def run_on_pool(scenario: str, trials: Sequence[Trial], workers: int) -> Iterato
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def run_on_ray(scenario: str, trials: Sequence[Trial], address: str) -> Iterator[dict[str, Any]]:
-    """Run ``trials`` as Ray tasks (one CPU each) on the cluster at ``address`` (``auto``: the one this machine
-    belongs to); yield rows as they finish. Every node needs `upright` installed (``pip install upright[ray]``)."""
+def connect_ray(address: str) -> None:
+    """Connect to the Ray cluster at ``address`` (``host:port``, or ``auto``: the one this machine belongs to),
+    or say in one line why not. A ``host:port`` nobody listens on is refused within 5 s (``ray.init`` itself
+    would retry for minutes)."""
     try:
         import ray
     except ImportError:
         raise UprightError("--ray needs Ray: pip install 'upright[ray]'") from None
+    host, _, port = address.rpartition(":")
+    if address != "auto":
+        if not host or not port.isdigit():
+            raise UprightError(f"--ray {address}: expected HOST:PORT of the cluster's head, or auto")
+        try:
+            socket.create_connection((host, int(port)), timeout=5.0).close()
+        except OSError as exc:
+            raise UprightError(f"--ray {address}: no Ray head answers there ({exc.strerror or exc})") from None
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     try:
         ray.init(
@@ -55,13 +65,20 @@ def run_on_ray(scenario: str, trials: Sequence[Trial], address: str) -> Iterator
         )
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise UprightError(f"--ray {address}: cannot connect to a Ray cluster ({str(exc).splitlines()[0]})") from None
+
+
+def run_on_ray(scenario: str, trials: Sequence[Trial]) -> Iterator[dict[str, Any]]:
+    """Run ``trials`` as Ray tasks (one CPU each) on the cluster `connect_ray` joined; yield rows as they
+    finish. Every node needs `upright` installed (``pip install upright[ray]``)."""
+    import ray
+
     remote = ray.remote(num_cpus=1, max_retries=1)(run_trial)
+    pending = [remote.remote(scenario, t) for t in trials]
     try:
-        pending = [remote.remote(scenario, t) for t in trials]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
     finally:
-        for ref in locals().get("pending", []):
+        for ref in pending:
             ray.cancel(ref, force=True)
         ray.shutdown()
