@@ -53,7 +53,7 @@ def test_unknown_robot_scene_and_missing_data(tmp_path: Path) -> None:
     _one_line_error(_upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "URDF not found")
     blocker = tmp_path / "file"
     blocker.write_text("")
-    _one_line_error(_upright("export-mjcf", "wall", "-o", str(blocker / "x.xml")), "cannot write")
+    _one_line_error(_upright("export-mjcf", "wall", "-o", str(blocker / "x.xml")), "is a file, not a directory")
 
 
 @pytest.mark.slow
@@ -93,10 +93,10 @@ def test_bench_prints_its_figures_as_json() -> None:
 
 
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
-    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n)")
+    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n; a file needs a / or .toml")
     _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
-    _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration is out of range")
+    _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration must be in [0.01, 60], got -1")
     _one_line_error(_upright("run", "wall", "--set", "disturbance.push_force=[1, 2]"), "list of 3 numbers")
     _one_line_error(_upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
     _one_line_error(_upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam must be up to 8 lowercase")

@@ -60,7 +60,9 @@ def test_eq18_final_height_is_where_the_dcm_comes_to_rest(horizon: float, b: flo
 def test_eq17_fires_when_the_dcm_crosses_the_cutoff() -> None:
     """An analytic CoM pushed back toward the feet with the smoothed acceleration of (25),
     xddot = -K t / (t + K_t): (17) first holds at the tick where xi crosses xi_cutoff, found by bisection on the
-    closed form."""
+    closed form. With TORO's numbers (b = 0.29 s, K = 5 m/s^2, K_t = 0.05 s, the CoM 0.25 m ahead) and the
+    T-bar of 0.15 s that the scenarios use, that is 0.143 s into the push at 0.379 m/s (the README's figure;
+    the paper's TORO switched 0.22 s into its push at up to 0.44 m/s, with a push short of K)."""
     b, horizon, k, kt = 0.29, 0.15, 5.0, 0.05
     a = dcm.alpha(horizon, b)
     x0 = 0.25
@@ -85,7 +87,8 @@ def test_eq17_fires_when_the_dcm_crosses_the_cutoff() -> None:
     dt = 1e-3
     fired = next(i * dt for i in range(2000) if dcm.switch_condition(*state(i * dt), 0.0, a))
     assert crossing <= fired < crossing + dt
-    assert 0.05 < crossing < 0.6  # it neither fires at once nor never
+    speed = -k * (crossing - kt * math.log((crossing + kt) / kt))
+    assert crossing == pytest.approx(0.1433, abs=5e-4) and speed == pytest.approx(-0.3786, abs=5e-4)
 
 
 def test_com_follows_the_planned_dcm() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -37,7 +38,8 @@ def test_every_scenario_stands_up(nominal) -> None:
     for detach in (ev.hand_detach_left, ev.hand_detach_right):
         assert detach is not None and ev.push_start < detach <= ev.switch
         assert (detach < ev.switch) == (cause == "singularity")
-    assert m.max_torque_ratio <= 0.76
+    # The QP's rows (22) hold the torques within 75 % of the limits: the final clip never acts on a nominal run.
+    assert result.log["tau_clipped"].max() < 1e-6
     assert m.max_foot_tilt_deg < 3.0  # the feet stay flat: no rocking onto the toes
     assert m.qp_failures == 0
     assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep
@@ -66,8 +68,10 @@ def test_every_scenario_stands_up(nominal) -> None:
         "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
     }[scenario.name]
-    for name in names:
-        assert (out / name).stat().st_size > 10_000  # a drawn figure
+    for name in names:  # each figure has its data drawn: the measured (blue) and commanded (red) lines
+        image = (plt.imread(out / name)[..., :3] * 255).astype(int)
+        for rgb in ((31, 119, 180), (214, 39, 40)):  # matplotlib's tab:blue and tab:red
+            assert (np.abs(image - rgb).sum(axis=-1) < 30).sum() > 200, (name, rgb)
     assert {p.name for p in out.glob("*.png")} == set(names)
     written = json.loads((out / "metrics.json").read_text())
     assert written["success"] is True and set(written["events"]) >= {"push_start", "switch", "settled", "detach_cause"}

@@ -158,7 +158,7 @@ def test_plan_seeds_are_distinct_reproducible_and_the_draws_are_in_the_overrides
     assert abs(t.params()["initial.com_x"] - 0.22) <= 0.01 + 1e-12  # the offset is around the cell's value
     with pytest.raises(ScenarioError, match="drawn by profile lab"):
         make_plan(SweepSpec("wall", sets=("scene.floor_friction=0.5",), profile="lab"))
-    with pytest.raises(ScenarioError, match="out of range"):  # a profile range the scenario cannot take
+    with pytest.raises(ScenarioError, match=r"scene.hand_friction must be in \(0, 2\], got 0"):  # out of range
         make_plan(SweepSpec("wall", profile=str(_write_profile({"uniform": {"scene.hand_friction": [0.0, 1]}}))))
 
 

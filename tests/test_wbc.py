@@ -29,11 +29,12 @@ def _tilt_deg(q: np.ndarray) -> float:
 
 
 def _check_every_tick(controller: BalanceController, robot: RobotModel, log: RunLog) -> None:
-    """On every optimal tick every QP row holds to 1e-6, and |tau| <= 75 % of its limit on every tick."""
+    """On every tick the QP is optimal, every row holds to 1e-6, and its torques (7) already respect the 75 %
+    bound: the final clip never changes them (the bound holds by the QP's rows (22), not by the clip)."""
     statuses = [h.status for h in controller.history]
     assert statuses.count("optimal") == len(statuses)
     assert max(h.max_violation for h in controller.history) <= 1e-6
-    assert np.all(np.abs(log.tau) <= 0.75 * robot.effort_limit + 1e-9)
+    assert max(h.tau_clipped for h in controller.history) < 1e-6
 
 
 def _standing(talos: RobotModel, reference, pushes=()):

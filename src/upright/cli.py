@@ -18,18 +18,29 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import typing
 from collections.abc import Sequence
 from pathlib import Path
 
 from upright.errors import UprightError
+from upright.outputs import check_output_path, results_dir, write_file
 from upright.robots import ROBOTS
+from upright.scenarios.config import MIN_DURATION
 from upright.sim.scene import SCENE_KINDS
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line error of every other user mistake (not usage + error on two lines)."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(EXIT_USAGE, f"upright: error: {message} (see {self.prog} --help)\n")
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="upright", description="Agile standing-up of humanoids (3D DCM).")
+    parser = _Parser(prog="upright", description="Agile standing-up of humanoids (3D DCM).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sub.add_parser("robots", help="list the robots")
@@ -45,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     hold.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default: 5)")
     hold.add_argument("--out", type=Path, default=None, help="output folder (default: runs/hold-SCENE)")
     hold.add_argument("--no-video", action="store_true", help="do not render the video")
+    hold.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
     sub.add_parser("list", help="list the shipped scenarios")
     run = sub.add_parser("run", help="run a standing-up scenario; write metrics, log, plots and video")
     run.add_argument("scenario", metavar="SCENARIO", help="a name from `upright list`, or a scenario .toml file")
@@ -60,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-video", action="store_true", help="do not render the video")
     run.add_argument("--no-plots", action="store_true", help="do not draw the plots")
     run.add_argument("--view", action="store_true", help="watch the run in MuJoCo's viewer (needs a display)")
+    run.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
 
     sweep = sub.add_parser(
         "sweep",
@@ -109,11 +122,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from upright.scenarios.run import print_progress, run_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
-    out: Path = args.out or Path("runs") / scenario.name
+    out: Path = check_output_path(args.out if args.out is not None else Path("runs") / scenario.name)
     print(f"running {scenario.name}: {scenario.description}")
-    result = run_scenario(
-        scenario, out, video=not args.no_video, plots=not args.no_plots, view=args.view, progress=print_progress
-    )
+    with results_dir(out, overwrite=args.overwrite) as tmp:
+        result = run_scenario(
+            scenario, tmp, video=not args.no_video, plots=not args.no_plots, view=args.view, progress=print_progress
+        )
     m = result.metrics
     ev = m.events
     causes = ", ".join(f"{k}: {v}" for k, v in sorted(ev.detach_cause.items())) or "-"
@@ -142,7 +156,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for key, value in rows:
         print(f"  {key:24s} {value}")
     for path in result.written:
-        print(f"  wrote {path}")
+        print(f"  wrote {out / path.name}")
     return 0 if m.success else 1
 
 
@@ -191,7 +205,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         done = progress[0].done if progress else 0
         print(f"\nupright: interrupted; {done} finished trials kept in {out}; --resume runs the rest", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     print_report(result)
     return 0
 
@@ -223,12 +237,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     scene = scene_config(args.scene)
     robot = RobotModel(get_robot_spec(args.robot), with_geometry=True, with_seat=args.scene == "chair")
-    xml = build_mjcf(robot, scene)
-    try:
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(xml)
-    except OSError as exc:
-        raise UprightError(f"cannot write {args.output}: {exc.strerror}") from None
+    write_file(args.output, build_mjcf(robot, scene))
     print(
         f"wrote {args.output} ({args.robot} in the {args.scene} scene); open it with: python -m mujoco.viewer "
         f"--mjcf={args.output}"
@@ -237,21 +246,30 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_hold(args: argparse.Namespace) -> int:
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+    from upright.sim.scene import scene_config
+
+    if not (MIN_DURATION <= args.duration <= 600.0):
+        raise UprightError(f"--duration must be in [{MIN_DURATION:g}, 600] s, got {args.duration:g}")
+    scene = scene_config(args.scene)
+    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
+    out: Path = check_output_path(args.out if args.out is not None else Path("runs") / f"hold-{args.scene}")
+    with results_dir(out, overwrite=args.overwrite) as tmp:
+        written = _hold(args, robot, scene, tmp)
+    for path in written:
+        print(f"  wrote {out / path.name}")
+    return 0
+
+
+def _hold(args: argparse.Namespace, robot: typing.Any, scene: typing.Any, out: Path) -> list[Path]:
+    """Simulate the hold baseline into ``out``; return the files written."""
     import numpy as np
 
     from upright.control.hold import HoldController
-    from upright.model import RobotModel
-    from upright.robots import get_robot_spec
     from upright.run import simulate
-    from upright.sim.scene import scene_config
     from upright.sim.simulator import Simulator
 
-    if not (0.0 < args.duration <= 600.0):
-        raise UprightError(f"--duration must be in (0, 600] s, got {args.duration}")
-    scene = scene_config(args.scene)
-    robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
-    out: Path = args.out or Path("runs") / f"hold-{args.scene}"
-    out.mkdir(parents=True, exist_ok=True)
     sim = Simulator(robot, scene)
     q0 = robot.standing_configuration()
     sim.reset(q0)
@@ -294,9 +312,7 @@ def _cmd_hold(args: argparse.Namespace) -> int:
         f"  held: {summary['held']}   CoM drift {drift * 1000:.1f} mm   max |tau|/limit "
         f"{summary['max_torque_ratio']:.2f}   {args.duration / log.wall_time:.1f}x real time"
     )
-    for path in written:
-        print(f"  wrote {path}")
-    return 0
+    return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -320,8 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"upright: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("\nupright: interrupted", file=sys.stderr)
-        return 130
+        print("\nupright: interrupted; nothing of this run was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     raise AssertionError(args.command)  # argparse guarantees a known command
 
 

@@ -142,9 +142,12 @@ def evaluate(
     foot_tilt_deg: np.ndarray,
     qp_failures: int,
     wall_time: float,
+    diverged: str | None = None,
 ) -> Metrics:
     """The metrics of the module docstring. ``supports`` maps each body that may touch the environment before
-    it lets go (a hand, a thigh) to the time its contact was released (s; None: never released)."""
+    it lets go (a hand, a thigh) to the time its contact was released (s; None: never released). ``diverged``:
+    why the simulation stopped after the last row (a fall of category ``diverged`` there, unless one came
+    first)."""
     n = len(t)
     finite = np.isfinite(q).all(axis=1) & np.isfinite(com).all(axis=1)
     tilt = tilt_degrees(np.nan_to_num(q))
@@ -160,8 +163,12 @@ def evaluate(
     fall_at = None
     category = None
     touched: list[str] = []
+    stopped = np.zeros(n, dtype=bool)
+    if diverged is not None and n:
+        stopped[-1] = True
     checks = [
         (~finite, "the state became NaN or Inf", "diverged"),
+        (stopped, diverged or "", "diverged"),
         (~allowed_arr, "a body other than the feet touched the environment", "body_touched"),
         (tilt > MAX_TILT_FALL, "the base tilted more than 45 degrees", "fell"),
         (com[:, 2] < 0.5 * standing_com_height, "the CoM dropped below half the standing height", "fell"),
@@ -170,7 +177,7 @@ def evaluate(
         if mask.any():
             k = int(np.argmax(mask))
             if fall_at is None or k < fall_at:
-                fall_at, reason, category = k, f"{why} at t = {t[k]:.2f} s", kind
+                fall_at, reason, category = k, why if mask is stopped else f"{why} at t = {t[k]:.2f} s", kind
                 if kind == "body_touched":
                     touched = sorted(touching[k] - allowed_bodies(k))
                     reason += f" ({', '.join(touched)})"
@@ -191,6 +198,8 @@ def evaluate(
         first = 0 if bad.size == 0 else int(bad[-1]) + 1
         settled = float(t[first])
     final_speed = float(np.linalg.norm(com_velocity[-1]))
+    if diverged is not None:
+        settled = None
     success = not fall and settled is not None and settled <= SETTLE_DEADLINE and final_speed <= 0.05
     if not success and reason is None:
         if settled is None:

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from upright.errors import SimulationError
 from upright.model import ModelTerms, RobotModel
 from upright.sim.simulator import Simulator
 
@@ -38,6 +39,8 @@ class RunLog:
         com: CoM of the true state (m, world).
         contact_bodies: per tick, the robot bodies touching the environment, sorted, joined by ``,``.
         wall_time: seconds of wall clock the loop took (controller + physics + video).
+        error: why the simulation stopped early (it diverged), None when it ran its whole duration; the arrays
+            then hold the ticks before it.
     """
 
     t: np.ndarray
@@ -49,6 +52,7 @@ class RunLog:
     com: np.ndarray
     contact_bodies: tuple[str, ...]
     wall_time: float
+    error: str | None = None
 
     def save(self, path: Path) -> None:
         np.savez_compressed(
@@ -84,6 +88,8 @@ def simulate(
     bodies: list[str] = []
     start = time.perf_counter()
     true_state = sim.state
+    error = None
+    done = n
     for k in range(n):
         measured = sim.measure()
         terms = robot.update(measured.q, measured.v)
@@ -94,15 +100,20 @@ def simulate(
         bodies.append(",".join(sorted(sim.touching_bodies())))
         if on_tick is not None:
             on_tick()
-        true_state = sim.step(cmd.tau)
+        try:
+            true_state = sim.step(cmd.tau)
+        except SimulationError as exc:  # the physics broke down: keep what came before, say why
+            error, done = str(exc), k + 1
+            break
     return RunLog(
-        t=t,
-        q=q,
-        v=v,
-        q_measured=q_meas,
-        v_measured=v_meas,
-        tau=tau,
-        com=com,
+        t=t[:done],
+        q=q[:done],
+        v=v[:done],
+        q_measured=q_meas[:done],
+        v_measured=v_meas[:done],
+        tau=tau[:done],
+        com=com[:done],
         contact_bodies=tuple(bodies),
         wall_time=time.perf_counter() - start,
+        error=error,
     )

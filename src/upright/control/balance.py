@@ -36,6 +36,7 @@ class TickSummary:
     status: str
     max_violation: float
     max_torque_ratio: float
+    tau_clipped: float
     active_contacts: tuple[str, ...]
     desired_wrench: np.ndarray
     com_wrench: np.ndarray
@@ -67,6 +68,7 @@ class BalanceController:
                 result.qp.status.value,
                 result.qp.max_violation,
                 float(result.torque_ratio.max()),
+                result.tau_clipped,
                 result.active_contacts,
                 result.desired_wrench,
                 result.qp.com_wrench,

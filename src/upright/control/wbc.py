@@ -179,7 +179,8 @@ class WbcResult:
         active_contacts: contacts in the QP this tick.
         releasing: contacts being released.
         free_joints: indices of the joints under joint impedance.
-        tau_clipped: whether the final clip to tau_bar changed a torque (only on a fallback).
+        tau_clipped: the largest change the final clip to tau_bar made to a torque (N m); 0 unless the wrench QP
+            fell back (the relaxed QP's bounds are exceeded by its slack; the damping-only torques are not bounded).
         timing: wall-clock seconds of the stages of this tick (commanded motion, feedforward and impedance;
             QP build; QP solve; torques and the rest).
     """
@@ -192,7 +193,7 @@ class WbcResult:
     active_contacts: tuple[str, ...]
     releasing: tuple[str, ...]
     free_joints: np.ndarray
-    tau_clipped: bool
+    tau_clipped: float
     timing: dict[str, float]
 
 
@@ -345,7 +346,7 @@ class PassivityWbc:
             active_contacts=tuple(c.name for c in contacts),
             releasing=tuple(c.name for c in contacts if c.releasing),
             free_joints=free,
-            tau_clipped=bool(np.any(clipped != tau)),
+            tau_clipped=float(np.max(np.abs(clipped - tau))) if tau.size else 0.0,
             timing=timing,
         )
         self._last = result

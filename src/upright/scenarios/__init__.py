@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from upright.scenarios.config import Scenario, ScenarioError, apply_overrides, load_toml, scenario_from_dict
@@ -14,15 +15,30 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
+def is_path(name_or_path: str) -> bool:
+    """A scenario argument names a file when it contains ``/`` or ends in ``.toml``; else a shipped scenario
+    (so that a file named ``wall`` in the current directory never shadows the shipped ``wall``)."""
+    return "/" in name_or_path or name_or_path.endswith(".toml")
+
+
 def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
-    """A shipped scenario by name, or a scenario file by path, with ``KEY=VALUE`` overrides applied."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.is_file():  # a directory named like a scenario (runs/chair) is not a file
+    """A shipped scenario by name, or a scenario file by path (`is_path`), with ``KEY=VALUE`` overrides
+    applied. A file with none of the scenario's sections is refused: it would silently run the defaults."""
+    if is_path(name_or_path):
+        path = Path(name_or_path)
         data = load_toml(path)
+        sections = {f.name for f in dataclasses.fields(Scenario)} - {"name", "description"}
+        if not sections & set(data):
+            raise ScenarioError(
+                f"{path}: no scenario section ([{'], ['.join(sorted(sections))}]); see the shipped wall.toml"
+            )
     elif name_or_path in scenario_names():
         data = load_toml(SCENARIO_DIR / f"{name_or_path}.toml")
     else:
-        raise ScenarioError(f"unknown scenario {name_or_path!r} (known: {', '.join(scenario_names())})")
+        raise ScenarioError(
+            f"unknown scenario {name_or_path!r} (known: {', '.join(scenario_names())}; a file needs a / or .toml, "
+            f"e.g. ./{name_or_path}.toml)"
+        )
     return scenario_from_dict(apply_overrides(data, overrides or []))
 
 

@@ -19,6 +19,11 @@ from typing import Any
 
 from upright.errors import UprightError
 
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+SCENE_KINDS = ("wall", "chair", "floor")
+MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
+MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
+
 
 class ScenarioError(UprightError):
     """A scenario name, file, key or value is wrong."""
@@ -159,49 +164,62 @@ class Scenario:
     run: RunSection = field(default_factory=RunSection)
 
     def __post_init__(self) -> None:
-        checks = [
-            ("robot.sim_mass_scale", self.robot.sim_mass_scale > 0),
-            ("robot.sim_link_mass_spread", 0 <= self.robot.sim_link_mass_spread <= 0.5),
-            ("robot.sim_link_com_spread", 0 <= self.robot.sim_link_com_spread <= 0.05),
-            ("scene.kind", self.scene.kind in ("wall", "chair", "floor")),
-            ("scene.wall_distance", self.scene.wall_distance > 0),
-            ("scene.seat_height", 0.1 < self.scene.seat_height < 1.0),
-            ("scene.seat_front", -1.0 < self.scene.seat_front < 0.1),
-            ("scene.seat_tilt", 0.0 <= self.scene.seat_tilt <= 45.0),
-            ("scene.armrest_height", self.scene.seat_height < self.scene.armrest_height < 1.5),
-            ("scene.seat_friction", self.scene.seat_friction > 0),
-            ("scene.floor_friction", self.scene.floor_friction > 0),
-            ("scene.hand_friction", self.scene.hand_friction > 0),
-            ("initial.hand_height", self.initial.hand_height > 0),
-            ("initial.hand_spacing", self.initial.hand_spacing > 0),
-            ("contact.hand_max_normal_force", self.contact.hand_max_normal_force > 0),
-            (
-                "contact.hand_min_normal_force",
-                0 <= self.contact.hand_min_normal_force <= self.contact.hand_max_normal_force,
-            ),
-            ("contact.foot_min_normal_force", self.contact.foot_min_normal_force >= 0),
-            ("contact.foot_cop_margin", 0 <= self.contact.foot_cop_margin < 0.06),
-            ("contact.seat_min_normal_force", self.contact.seat_min_normal_force >= 0),
-            ("strategy.push_start", self.strategy.push_start >= 0),
-            ("strategy.push_acceleration", self.strategy.push_acceleration > 0),
-            ("strategy.push_smoothing", self.strategy.push_smoothing > 0),
-            ("strategy.switch_horizon", self.strategy.switch_horizon > 0),
-            ("strategy.elbow_threshold_deg", 0 <= self.strategy.elbow_threshold_deg < 180),
-            ("strategy.hand_release_time", self.strategy.hand_release_time >= 0),
-            ("strategy.seat_release_time", self.strategy.seat_release_time >= 0),
-            ("disturbance.push_duration", self.disturbance.push_duration >= 0),
-            ("disturbance.push_time", self.disturbance.push_time >= 0),
-            ("sensors.joint_position_noise", 0 <= self.sensors.joint_position_noise <= 0.1),
-            ("sensors.joint_velocity_noise", 0 <= self.sensors.joint_velocity_noise <= 1.0),
-            ("sensors.base_noise", 0 <= self.sensors.base_noise <= 0.1),
-            ("sensors.base_velocity_noise", 0 <= self.sensors.base_velocity_noise <= 1.0),
-            ("sensors.delay_ticks", 0 <= self.sensors.delay_ticks <= 100),
-            ("run.duration", 0 < self.run.duration <= 60),
-            ("run.seed", self.run.seed >= 0),
-        ]
-        for key, ok in checks:
-            if not ok:
-                raise ScenarioError(f"{self.name}: {key} is out of range")
+        if not NAME.fullmatch(self.name) or ".." in self.name:
+            raise ScenarioError(
+                f"name {self.name!r} must be letters, digits, '_', '-' and '.' (it names the run's folder under runs/)"
+            )
+        r, sc, i, c, st, d, se = (self.robot, self.scene, self.initial, self.contact, self.strategy, self.disturbance,
+                                  self.sensors)  # fmt: skip
+        # (key, value, low, high, low open, high open): physical ranges, beyond which a run means nothing
+        ranges: list[tuple[str, float, float, float, bool, bool]] = [
+            ("robot.sim_mass_scale", r.sim_mass_scale, 0.5, 2.0, False, False),
+            ("robot.sim_link_mass_spread", r.sim_link_mass_spread, 0.0, 0.5, False, False),
+            ("robot.sim_link_com_spread", r.sim_link_com_spread, 0.0, 0.05, False, False),
+            ("scene.wall_distance", sc.wall_distance, 0.2, 3.0, False, False),
+            ("scene.wall_height", sc.wall_height, 0.5, 5.0, False, False),
+            ("scene.seat_height", sc.seat_height, 0.1, 1.0, True, True),
+            ("scene.seat_front", sc.seat_front, -1.0, 0.1, True, True),
+            ("scene.seat_tilt", sc.seat_tilt, 0.0, 45.0, False, False),
+            ("scene.armrest_height", sc.armrest_height, sc.seat_height, 1.5, True, True),
+            ("scene.floor_friction", sc.floor_friction, 0.0, 2.0, True, False),
+            ("scene.hand_friction", sc.hand_friction, 0.0, 2.0, True, False),
+            ("scene.seat_friction", sc.seat_friction, 0.0, 2.0, True, False),
+            ("initial.com_x", i.com_x, -0.5, 0.5, False, False),
+            ("initial.hand_height", i.hand_height, 0.0, 2.5, True, False),
+            ("initial.hand_spacing", i.hand_spacing, 0.0, 1.5, True, False),
+            ("initial.hand_x", i.hand_x, -1.0, 1.0, False, False),
+            ("contact.hand_max_normal_force", c.hand_max_normal_force, 0.0, 10000.0, True, False),
+            ("contact.hand_min_normal_force", c.hand_min_normal_force, 0.0, c.hand_max_normal_force, False, False),
+            ("contact.foot_min_normal_force", c.foot_min_normal_force, 0.0, 1000.0, False, False),
+            ("contact.foot_cop_margin", c.foot_cop_margin, 0.0, 0.06, False, True),
+            ("contact.seat_min_normal_force", c.seat_min_normal_force, 0.0, 1000.0, False, False),
+            ("strategy.push_start", st.push_start, 0.0, 10.0, False, False),
+            ("strategy.push_acceleration", st.push_acceleration, 0.0, 20.0, True, False),
+            ("strategy.push_smoothing", st.push_smoothing, 0.0, 1.0, True, False),
+            ("strategy.switch_horizon", st.switch_horizon, 0.0, 2.0, True, False),
+            ("strategy.elbow_threshold_deg", st.elbow_threshold_deg, 0.0, 180.0, False, True),
+            ("strategy.hand_release_time", st.hand_release_time, 0.0, 1.0, False, False),
+            ("strategy.seat_release_time", st.seat_release_time, 0.0, 1.0, False, False),
+            ("disturbance.push_duration", d.push_duration, 0.0, 10.0, False, False),
+            ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
+            *((f"disturbance.push_force[{k}]", f, -MAX_PUSH_FORCE, MAX_PUSH_FORCE, False, False)
+              for k, f in enumerate(d.push_force)),
+            ("sensors.joint_position_noise", se.joint_position_noise, 0.0, 0.1, False, False),
+            ("sensors.joint_velocity_noise", se.joint_velocity_noise, 0.0, 1.0, False, False),
+            ("sensors.base_noise", se.base_noise, 0.0, 0.1, False, False),
+            ("sensors.base_velocity_noise", se.base_velocity_noise, 0.0, 1.0, False, False),
+            ("sensors.delay_ticks", se.delay_ticks, 0, 100, False, False),
+            ("run.duration", self.run.duration, MIN_DURATION, 60.0, False, False),
+            ("run.seed", self.run.seed, 0, 2**32 - 1, False, False),
+        ]  # fmt: skip
+        for key, value, low, high, low_open, high_open in ranges:
+            below = value <= low if low_open else value < low
+            above = value >= high if high_open else value > high
+            if below or above:
+                interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+                raise ScenarioError(f"{self.name}: {key} must be in {interval}, got {value:g}")
+        if sc.kind not in SCENE_KINDS:
+            raise ScenarioError(f"{self.name}: scene.kind must be one of {', '.join(SCENE_KINDS)}, got {sc.kind!r}")
         for f in dataclasses.fields(self.figures):
             if re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is None:
                 raise ScenarioError(
@@ -265,21 +283,23 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
-    """``a.b=value`` -> (["a", "b"], value parsed as TOML)."""
+    """``a.b=value`` -> (["a", "b"], value parsed as TOML; a bare word is a string)."""
     if "=" not in text:
         raise ScenarioError(f"--set {text!r}: expected KEY=VALUE")
     key, raw = text.split("=", 1)
     path = key.strip().split(".")
     if not all(path):
         raise ScenarioError(f"--set {text!r}: empty key")
+    raw = raw.strip()
+    if "\n" in raw or "\r" in raw:
+        raise ScenarioError(f"--set {key.strip()}: the value must be on one line")
+    if not raw:
+        raise ScenarioError(f"--set {text!r}: no value")
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        parsed = tomllib.loads(f"v = {raw}")
     except tomllib.TOMLDecodeError:
-        raw = raw.strip()
-        if not raw:
-            raise ScenarioError(f"--set {text!r}: no value") from None
-        value = raw  # a bare word is a string (e.g. --set scene.kind=chair)
-    return path, value
+        return path, raw  # a bare word is a string (e.g. --set scene.kind=chair)
+    return path, parsed["v"]
 
 
 def field_type(dotted: str) -> Any:
@@ -322,5 +342,13 @@ def load_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise ScenarioError(f"scenario file not found: {path}") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path} is a directory, not a scenario file") from None
+    except PermissionError:
+        raise ScenarioError(f"{path}: permission denied") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (TOML) file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read it ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from upright import __version__
 from upright.control.standup import PHASE_CODES, StandUp
 from upright.control.wrench_qp import QpStatus
 from upright.metrics import Events, Metrics, SupportPolygon, evaluate
@@ -92,6 +94,7 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "joint_cmd": np.array([tk.reference.joint_positions for tk in ticks]),
         "torque_ratio": np.array([tk.wbc.torque_ratio for tk in ticks]),
         "qp_status": np.array([tk.wbc.qp.status.value for tk in ticks]),
+        "tau_clipped": np.array([tk.wbc.tau_clipped for tk in ticks]),
         "foot_tilt_deg": foot_tilt,
     }
     for name in robot.contact_specs:
@@ -137,6 +140,7 @@ def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: 
         foot_tilt_deg=log["foot_tilt_deg"],
         qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
         wall_time=wall_time,
+        diverged=run.error,
     )
 
 
@@ -205,7 +209,6 @@ def run_scenario(
     if viewer is not None:
         viewer.close()
     written = [out / "metrics.json", out / "log.npz"]
-    (out / "metrics.json").write_text(json.dumps(metrics.as_json(), indent=2) + "\n")
     np.savez_compressed(out / "log.npz", **log)  # type: ignore[arg-type]
     if recorder is not None:
         recorder.close()
@@ -221,7 +224,22 @@ def run_scenario(
         from upright.plots import write_plots
 
         written += write_plots(log, metrics, controller, out, dataclasses.asdict(scenario.figures))
+    (out / "metrics.json").write_text(json.dumps(metrics_record(metrics, scenario), indent=2) + "\n")  # last
     return ScenarioResult(metrics, log, written)
+
+
+def metrics_record(metrics: Metrics, scenario: Scenario) -> dict[str, object]:
+    """What metrics.json holds: the metrics, then ``complete`` (written once every other output is), the
+    `upright` version, the scenario as resolved (every key, overrides applied) and its SHA-256."""
+    resolved = dataclasses.asdict(scenario)
+    digest = hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
+    return {
+        **metrics.as_json(),
+        "complete": True,
+        "upright_version": __version__,
+        "scenario": resolved,
+        "scenario_sha256": digest,
+    }
 
 
 def print_progress(t: float, duration: float) -> None:

@@ -154,6 +154,7 @@ class Simulator:
         self._rng = np.random.default_rng(self.sensors.seed)
         self._history: deque[SimState] = deque(maxlen=self.sensors.delay_ticks + 1)
         self._sensor_adr = {n: m.sensor(n).adr[0] for n in ("imu_quat", "imu_gyro", "imu_acc")}
+        self._bad_qacc = 0  # MuJoCo's count of bad-acceleration warnings: a rise means it reset the state
 
     # -- state conversions -------------------------------------------------------------------------------
     def qpos_from_pin(self, q: np.ndarray) -> np.ndarray:
@@ -227,6 +228,7 @@ class Simulator:
         self.data.qpos[:] = self.qpos_from_pin(q)
         self.data.qvel[:] = self.qvel_from_pin(q, v)
         mujoco.mj_forward(self.model, self.data)
+        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
         self._rng = np.random.default_rng(self.sensors.seed)
         self._history.clear()
         state = self._true_state()
@@ -245,9 +247,17 @@ class Simulator:
         if not np.all(np.isfinite(tau)):
             raise SimulationError("torque command has NaN or Inf")
         self.data.ctrl[self._act] = tau
+        before = self.data.time
         for _ in range(self.substeps):
             self._apply_pushes()
             mujoco.mj_step(self.model, self.data)
+        bad = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        if bad > self._bad_qacc or self.data.time < before:
+            self._bad_qacc = bad
+            raise SimulationError(
+                f"the simulation diverged at t = {before:.3f} s (MuJoCo found NaN, Inf or huge accelerations and "
+                "reset its state)"
+            )
         state = self._true_state()
         if not (np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v))):
             raise SimulationError(f"the simulation diverged at t = {state.t:.3f} s (NaN in the state)")

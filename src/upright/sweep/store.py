@@ -12,25 +12,15 @@ from pathlib import Path
 from typing import Any
 
 from upright.errors import UprightError
+from upright.outputs import check_output_path, lock_file
 
 FILES = ("sweep.json", "trials.parquet", "summary.json", "map.png")
 LOCK = ".lock"
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def ensure_dir(out: Path) -> None:
     """Create ``out`` (and its parents), or say in one line why it cannot be a sweep's directory."""
-    if out.exists() and not out.is_dir():
-        raise UprightError(f"--out {out}: exists and is not a directory")
+    check_output_path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -41,31 +31,10 @@ def ensure_dir(out: Path) -> None:
 
 @contextlib.contextmanager
 def locked(out: Path) -> Iterator[None]:
-    """Create ``out`` and hold ``out/.lock`` (created exclusively, with this process's pid) for the body; a
-    lock left by a process that no longer runs is taken over."""
+    """Create ``out`` and hold ``out/.lock`` for the body (`upright.outputs.lock_file`)."""
     ensure_dir(out)
-    path = out / LOCK
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _pid_alive(pid):
-                raise UprightError(f"{out}: another sweep (pid {pid}) is writing this directory") from None
-            path.unlink(missing_ok=True)
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        break
-    else:
-        raise UprightError(f"{out}: cannot take the lock {path}")
-    try:
+    with lock_file(out / LOCK, out):
         yield
-    finally:
-        path.unlink(missing_ok=True)
 
 
 def prepare(out: Path, spec: dict[str, Any], *, resume: bool, overwrite: bool) -> list[dict[str, Any]]:

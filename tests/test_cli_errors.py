@@ -1,0 +1,188 @@
+"""Every user mistake and fault of the trustworthy-runs issue, tried as a user would: a real process, one line
+``upright: error: ...`` naming what is wrong and what is allowed, exit 2, no traceback; runs whose results are
+written whole or not at all."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from upright.scenarios import load_scenario
+from upright.scenarios.build import build
+from upright.scenarios.run import record
+from upright.sim.simulator import Push, Simulator
+
+QUICK = ("--no-video", "--no-plots", "--set", "run.duration=0.02")
+
+
+# Root reads and writes everything; without these two capabilities it meets file permissions like any user.
+NO_OVERRIDE = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-dac_override,-dac_read_search"]
+
+
+def _upright(*args: str, cwd: Path | None = None, obey_permissions: bool = False) -> subprocess.CompletedProcess[str]:
+    prefix = NO_OVERRIDE if obey_permissions and os.geteuid() == 0 else []
+    return subprocess.run(
+        [*prefix, sys.executable, "-m", "upright.cli", *args], capture_output=True, text=True, timeout=300, cwd=cwd
+    )
+
+
+def _one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
+    assert "Traceback" not in result.stderr, result.stderr
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("upright: error: "), result.stderr
+    assert pattern in lines[0], lines[0]
+
+
+def _file(tmp: Path, name: str, content: bytes = b"") -> Path:
+    path = tmp / name
+    path.write_bytes(content)
+    return path
+
+
+# (id, arguments given the tmp folder, what the one line must say)
+CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
+    ("scenario path is a directory", lambda t: ["run", str(t) + "/"], "is a directory, not a scenario file"),
+    ("binary scenario file", lambda t: ["run", str(_file(t, "b.toml", b"\xff\xfe\x00\x81"))], "not a text (TOML)"),
+    ("empty scenario file", lambda t: ["run", str(_file(t, "e.toml"))], "no scenario section"),
+    ("scenario file without a section", lambda t: ["run", str(_file(t, "n.toml", b'name = "x"\n'))],
+     "no scenario section"),
+    ("--out is a file", lambda t: ["run", "wall", "--out", str(_file(t, "f")), *QUICK],
+     "exists and is not a directory"),
+    ("--out under a file", lambda t: ["run", "wall", "--out", str(_file(t, "f") / "x"), *QUICK],
+     "is a file, not a directory"),
+    ("--out under /proc", lambda t: ["run", "wall", "--out", "/proc/upright-run", *QUICK], "/proc"),
+    ("--out empty", lambda t: ["run", "wall", "--out", "", *QUICK], "an empty path"),
+    ("hold --out is a file", lambda t: ["hold", "wall", "--out", str(_file(t, "f")), "--no-video"],
+     "exists and is not a directory"),
+    ("run.duration too short", lambda t: ["run", "wall", "--set", "run.duration=0.0001"],
+     "run.duration must be in [0.01, 60], got 0.0001"),
+    ("hold --duration too short", lambda t: ["hold", "wall", "--duration", "0.0001"],
+     "--duration must be in [0.01, 600]"),
+    ("switch horizon huge", lambda t: ["run", "wall", "--set", "strategy.switch_horizon=1e300"],
+     "strategy.switch_horizon must be in (0, 2], got 1e+300"),
+    ("scenario name with ..", lambda t: ["run", "wall", "--set", "name=../../x"], "name '../../x' must be"),
+    ("absolute scenario name", lambda t: ["run", "wall", "--set", "name=/tmp/x"], "name '/tmp/x' must be"),
+    ("huge push force", lambda t: ["run", "wall", "--set", "disturbance.push_force=[1e300, 0, 0]"],
+     "disturbance.push_force[0] must be in [-10000, 10000]"),
+    ("huge mass scale", lambda t: ["run", "wall", "--set", "robot.sim_mass_scale=1e6"],
+     "robot.sim_mass_scale must be in [0.5, 2]"),
+    ("huge push acceleration", lambda t: ["run", "wall", "--set", "strategy.push_acceleration=1e300"],
+     "strategy.push_acceleration must be in (0, 20]"),
+    ("huge initial CoM", lambda t: ["run", "wall", "--set", "initial.com_x=1e10"],
+     "initial.com_x must be in [-0.5, 0.5]"),
+    ("huge wall distance", lambda t: ["run", "wall", "--set", "scene.wall_distance=1e10"],
+     "scene.wall_distance must be in [0.2, 3]"),
+    ("multi-line --set", lambda t: ["run", "wall", "--set", "initial.com_x=0.2\nrun.duration=1"],
+     "initial.com_x: the value must be on one line"),
+    ("argparse: no scenario", lambda t: ["run"], "the following arguments are required: SCENARIO"),
+    ("argparse: unknown option", lambda t: ["run", "wall", "--bogus"], "unrecognized arguments: --bogus"),
+    ("argparse: unknown command", lambda t: ["bogus"], "invalid choice: 'bogus'"),
+    ("export under a file", lambda t: ["export-mjcf", "wall", "-o", str(_file(t, "afile") / "s.xml")],
+     "is a file, not a directory"),
+    ("unknown scenario name", lambda t: ["run", "wal"], "a file needs a / or .toml"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("args", "pattern"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_a_user_mistake_is_one_line(tmp_path: Path, args: Callable[[Path], list[str]], pattern: str) -> None:
+    _one_line_error(_upright(*args(tmp_path)), pattern)
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and shutil.which("setpriv") is None, reason="root, and no setpriv")
+def test_unreadable_scenario_and_unwritable_out(tmp_path: Path) -> None:
+    secret = _file(tmp_path, "secret.toml", b"[run]\nduration = 1.0\n")
+    secret.chmod(0o000)
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    try:
+        _one_line_error(_upright("run", str(secret), obey_permissions=True), "permission denied")
+        _one_line_error(
+            _upright("run", "wall", "--out", str(locked / "x"), *QUICK, obey_permissions=True), "not writable"
+        )
+    finally:
+        secret.chmod(0o644)
+        locked.chmod(0o755)
+
+
+def test_a_file_named_like_a_shipped_scenario_does_not_replace_it(tmp_path: Path) -> None:
+    _file(tmp_path, "wall")  # an empty file named wall in the current directory
+    result = _upright("run", "wall", *QUICK, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert result.returncode in (0, 1), result.stderr
+    assert result.stdout.startswith("running wall: Wall-assisted standing-up")
+
+
+def test_earlier_results_are_refused_then_replaced_whole_with_overwrite(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    first = _upright("run", "wall", *QUICK, "--out", str(out))
+    assert first.returncode in (0, 1), first.stderr
+    (out / "stale-figure.png").write_bytes(b"old")
+    _one_line_error(_upright("run", "wall", *QUICK, "--out", str(out)), "holds earlier results; --overwrite")
+    again = _upright("run", "wall", *QUICK, "--out", str(out), "--overwrite")
+    assert again.returncode in (0, 1), again.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "metrics.json"]  # nothing stale beside them
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is True and metrics["scenario"]["run"]["duration"] == 0.02
+    assert len(metrics["scenario_sha256"]) == 64 and metrics["upright_version"]
+    assert not list(tmp_path.glob(".run.*"))  # no temporary or lock file left
+
+
+def _popen(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "upright.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def test_two_concurrent_runs_on_one_directory(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ("run", "wall", "--no-video", "--no-plots", "--set", "run.duration=1.0", "--out", str(out))
+    first = _popen(*args)
+    lock = tmp_path / ".run.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    second = _upright(*args)
+    _one_line_error(second, "another upright process")
+    stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode in (0, 1), stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is True and metrics["scenario"]["run"]["duration"] == 1.0
+
+
+def test_ctrl_c_leaves_nothing_that_looks_finished(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = _popen("run", "wall", "--no-video", "--no-plots", "--set", "run.duration=5.0", "--out", str(out))
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob(".run.tmp-*")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(1.0)  # inside the simulation
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("upright: interrupted")
+    assert not out.exists() and not list(tmp_path.glob(".run.*"))
+
+
+def test_a_diverging_simulation_ends_the_run_as_diverged() -> None:
+    """A push MuJoCo cannot integrate (10^300 N, far beyond what a scenario accepts): MuJoCo resets its state;
+    the run stops there and says so instead of logging the reset as motion."""
+    built = build(load_scenario("wall", ["run.duration=0.5"]))
+    sim = built.sim
+    huge = (Push(force=(1e300, 0.0, 0.0), start=0.1, duration=0.05, body=built.robot.spec.torso_link),)
+    built.sim = Simulator(built.robot, sim.scene, physics=sim.physics, sensors=sim.sensors, pushes=huge)
+    built.sim.reset(built.q0)
+    log, metrics = record(built)
+    assert not metrics.success and metrics.fall and metrics.category == "diverged"
+    assert "diverged at t = 0.1" in (metrics.failure_reason or "")
+    assert 100 <= len(log["t"]) < 500 and np.all(np.diff(log["t"]) > 0)  # stopped there; time never went back
