@@ -93,7 +93,9 @@ def test_bench_prints_its_figures_as_json() -> None:
 
 
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
-    _one_line_error(_upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n; a file needs a / or .toml")
+    _one_line_error(
+        _upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n; a file needs a / or .toml"
+    )
     _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
     _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration must be in [0.01, 60], got -1")
