@@ -62,7 +62,7 @@ def test_hold_writes_its_summary_and_log(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["held"] is True
-    assert summary["max_torque_ratio"] <= 1.0
+    assert summary["max_torque_ratio"] < 0.5  # the pose is held with under half the limits (it measured 0.24)
     assert (tmp_path / "log.npz").is_file()
 
 

@@ -186,3 +186,14 @@ def test_a_diverging_simulation_ends_the_run_as_diverged() -> None:
     assert not metrics.success and metrics.fall and metrics.category == "diverged"
     assert "diverged at t = 0.1" in (metrics.failure_reason or "")
     assert 100 <= len(log["t"]) < 500 and np.all(np.diff(log["t"]) > 0)  # stopped there; time never went back
+
+
+def test_a_closed_pipe_is_no_traceback(tmp_path: Path) -> None:
+    """``upright hold ... | head -1``: the reader goes away after one line (unbuffered, so that the later lines
+    are written after it left)."""
+    args = [sys.executable, "-u", "-m", "upright.cli", "hold", "wall", "--duration", "0.2", "--no-video"]
+    proc = subprocess.Popen([*args, "--out", str(tmp_path / "h")], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stdout.readline().startswith(b"holding talos")
+    proc.stdout.close()  # what head does after its line
+    _, stderr = proc.communicate(timeout=300)
+    assert b"Traceback" not in stderr and proc.returncode == 141

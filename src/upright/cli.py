@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import typing
 from collections.abc import Sequence
@@ -30,6 +31,7 @@ from upright.sim.scene import SCENE_KINDS
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command whose reader went away
 
 
 class _Parser(argparse.ArgumentParser):
@@ -161,8 +163,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import os
-
     from upright.sweep.engine import Progress, run_sweep
     from upright.sweep.plan import Plan, SweepSpec
     from upright.sweep.report import print_profiles, print_report, print_start
@@ -338,6 +338,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\nupright: interrupted; nothing of this run was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # stdout closed early (`upright run wall | head`): no traceback, as a shell tool
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     raise AssertionError(args.command)  # argparse guarantees a known command
 
 
