@@ -22,7 +22,7 @@ $(DEV_STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/upright run wall --out runs/wall
+	$(BIN)/upright run wall --out runs/wall --overwrite
 
 test: $(DEV_STAMP)
 	$(BIN)/python -m pytest
