@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,28 +10,12 @@ from pathlib import Path
 import mujoco
 import pytest
 
-
-def _upright(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "upright.cli", *args],
-        capture_output=True,
-        text=True,
-        env={**os.environ, **(env or {})},
-        timeout=300,
-    )
-
-
-def _one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("upright: error: ")
-    assert pattern in lines[0], lines[0]
+from cli_helpers import one_line_error, upright
 
 
 def test_export_mjcf_opens_in_mujoco(tmp_path: Path) -> None:
     out = tmp_path / "scene.xml"
-    result = _upright("export-mjcf", "wall", "-o", str(out))
+    result = upright("export-mjcf", "wall", "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert str(out) in result.stdout
     model = mujoco.MjModel.from_xml_path(str(out))
@@ -41,24 +24,24 @@ def test_export_mjcf_opens_in_mujoco(tmp_path: Path) -> None:
 
 
 def test_unknown_robot_scene_and_missing_data(tmp_path: Path) -> None:
-    _one_line_error(
-        _upright("export-mjcf", "wall", "-o", str(tmp_path / "a.xml"), "--robot", "toro"),
+    one_line_error(
+        upright("export-mjcf", "wall", "-o", str(tmp_path / "a.xml"), "--robot", "toro"),
         "unknown robot 'toro'",
     )
-    _one_line_error(_upright("hold", "stairs"), "unknown scene 'stairs'")
-    _one_line_error(_upright("hold", "wall", "--duration", "-1"), "--duration")
+    one_line_error(upright("hold", "stairs"), "unknown scene 'stairs'")
+    one_line_error(upright("hold", "wall", "--duration", "-1"), "--duration")
     empty = tmp_path / "erd"
-    _one_line_error(_upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "has no robots/ folder")
+    one_line_error(upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "has no robots/ folder")
     (empty / "robots").mkdir(parents=True)
-    _one_line_error(_upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "URDF not found")
+    one_line_error(upright("robots", env={"EXAMPLE_ROBOT_DATA_DIR": str(empty)}), "URDF not found")
     blocker = tmp_path / "file"
     blocker.write_text("")
-    _one_line_error(_upright("export-mjcf", "wall", "-o", str(blocker / "x.xml")), "is a file, not a directory")
+    one_line_error(upright("export-mjcf", "wall", "-o", str(blocker / "x.xml")), "is a file, not a directory")
 
 
 @pytest.mark.slow
 def test_hold_writes_its_summary_and_log(tmp_path: Path) -> None:
-    result = _upright("hold", "wall", "--duration", "0.3", "--out", str(tmp_path), "--no-video")
+    result = upright("hold", "wall", "--duration", "0.3", "--out", str(tmp_path), "--no-video")
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["held"] is True
@@ -70,7 +53,7 @@ def test_hold_writes_its_summary_and_log(tmp_path: Path) -> None:
 def test_hold_renders_a_video_and_a_frame(tmp_path: Path) -> None:
     import imageio.v2 as imageio
 
-    result = _upright("hold", "chair", "--duration", "0.5", "--out", str(tmp_path))
+    result = upright("hold", "chair", "--duration", "0.5", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     reader = imageio.get_reader(tmp_path / "video.mp4")
     assert reader.count_frames() == 15  # 0.5 s at 30 frames per second
@@ -81,7 +64,7 @@ def test_hold_renders_a_video_and_a_frame(tmp_path: Path) -> None:
 
 
 def test_bench_prints_its_figures_as_json() -> None:
-    result = _upright("bench", "--ticks", "200", "--json")
+    result = upright("bench", "--ticks", "200", "--json")
     assert result.returncode == 0, result.stderr
     figures = json.loads(result.stdout)
     assert set(figures["stages"]) == {"model_update", "reference_and_feedforward", "qp_build", "qp_solve", "torques"}
@@ -89,36 +72,36 @@ def test_bench_prints_its_figures_as_json() -> None:
     assert 0 < figures["tick_median_us"] <= figures["tick_p99_us"]
     assert 0.5 * stage_sum < figures["tick_median_us"] < 2.0 * stage_sum  # the stages account for the tick
     assert figures["realtime_factor"] > 0
-    _one_line_error(_upright("bench", "--ticks", "5"), "--ticks")
+    one_line_error(upright("bench", "--ticks", "5"), "--ticks")
 
 
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
-    _one_line_error(
-        _upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n; a file needs a / or .toml"
+    one_line_error(
+        upright("run", "walls"), "unknown scenario 'walls' (known: chair, wall, wall-50n; a file needs a / or .toml"
     )
-    _one_line_error(_upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
-    _one_line_error(_upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
-    _one_line_error(_upright("run", "wall", "--set", "run.duration=-1"), "run.duration must be in [0.01, 60], got -1")
-    _one_line_error(_upright("run", "wall", "--set", "disturbance.push_force=[1, 2]"), "list of 3 numbers")
-    _one_line_error(_upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
-    _one_line_error(_upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam must be up to 8 lowercase")
-    _one_line_error(
-        _upright("run", "wall", "--set", "initial.com_x=0.16"), "out of the arms' reach: bring the wall nearer"
+    one_line_error(upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")
+    one_line_error(upright("run", "wall", "--set", "run.duration=abc"), "run.duration must be a number")
+    one_line_error(upright("run", "wall", "--set", "run.duration=-1"), "run.duration must be in [0.01, 60], got -1")
+    one_line_error(upright("run", "wall", "--set", "disturbance.push_force=[1, 2]"), "list of 3 numbers")
+    one_line_error(upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
+    one_line_error(upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam must be up to 8 lowercase")
+    one_line_error(
+        upright("run", "wall", "--set", "initial.com_x=0.16"), "out of the arms' reach: bring the wall nearer"
     )
     no_display = {"DISPLAY": "", "WAYLAND_DISPLAY": ""}
-    _one_line_error(_upright("run", "wall", "--view", env=no_display), "--view needs a display")
-    _one_line_error(_upright("run", str(tmp_path / "missing.toml")), "scenario file not found")
+    one_line_error(upright("run", "wall", "--view", env=no_display), "--view needs a display")
+    one_line_error(upright("run", str(tmp_path / "missing.toml")), "scenario file not found")
     bad = tmp_path / "bad.toml"
     bad.write_text("[scene\nkind = 1")
-    _one_line_error(_upright("run", str(bad)), "not valid TOML")
-    _one_line_error(
-        _upright("run", "wall", "--set", "contact.hand_max_normal_force=5", "--set", "contact.hand_min_normal_force=1"),
+    one_line_error(upright("run", str(bad)), "not valid TOML")
+    one_line_error(
+        upright("run", "wall", "--set", "contact.hand_max_normal_force=5", "--set", "contact.hand_min_normal_force=1"),
         "cannot be held at rest: it exceeds the hand normal-force limit of 5 N",
     )
 
 
 def test_list_shows_every_scenario_with_a_line() -> None:
-    result = _upright("list")
+    result = upright("list")
     assert result.returncode == 0
     lines = result.stdout.strip().splitlines()
     assert any(line.startswith("wall ") and "IV-B1" in line for line in lines)

@@ -17,31 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import one_line_error, upright
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.run import record
 from upright.sim.simulator import Push, Simulator
 
 QUICK = ("--no-video", "--no-plots", "--set", "run.duration=0.02")
-
-
-# Root reads and writes everything; without these two capabilities it meets file permissions like any user.
-NO_OVERRIDE = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-dac_override,-dac_read_search"]
-
-
-def _upright(*args: str, cwd: Path | None = None, obey_permissions: bool = False) -> subprocess.CompletedProcess[str]:
-    prefix = NO_OVERRIDE if obey_permissions and os.geteuid() == 0 else []
-    return subprocess.run(
-        [*prefix, sys.executable, "-m", "upright.cli", *args], capture_output=True, text=True, timeout=300, cwd=cwd
-    )
-
-
-def _one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
-    assert "Traceback" not in result.stderr, result.stderr
-    assert result.returncode == 2, (result.returncode, result.stderr)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("upright: error: "), result.stderr
-    assert pattern in lines[0], lines[0]
 
 
 def _file(tmp: Path, name: str, content: bytes = b"") -> Path:
@@ -96,7 +78,7 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
 
 @pytest.mark.parametrize(("args", "pattern"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
 def test_a_user_mistake_is_one_line(tmp_path: Path, args: Callable[[Path], list[str]], pattern: str) -> None:
-    _one_line_error(_upright(*args(tmp_path)), pattern)
+    one_line_error(upright(*args(tmp_path)), pattern)
 
 
 @pytest.mark.skipif(os.geteuid() == 0 and shutil.which("setpriv") is None, reason="root, and no setpriv")
@@ -106,9 +88,9 @@ def test_unreadable_scenario_and_unwritable_out(tmp_path: Path) -> None:
     locked = tmp_path / "locked"
     locked.mkdir(mode=0o555)
     try:
-        _one_line_error(_upright("run", str(secret), obey_permissions=True), "permission denied")
-        _one_line_error(
-            _upright("run", "wall", "--out", str(locked / "x"), *QUICK, obey_permissions=True), "not writable"
+        one_line_error(upright("run", str(secret), obey_permissions=True), "permission denied")
+        one_line_error(
+            upright("run", "wall", "--out", str(locked / "x"), *QUICK, obey_permissions=True), "not writable"
         )
     finally:
         secret.chmod(0o644)
@@ -117,18 +99,18 @@ def test_unreadable_scenario_and_unwritable_out(tmp_path: Path) -> None:
 
 def test_a_file_named_like_a_shipped_scenario_does_not_replace_it(tmp_path: Path) -> None:
     _file(tmp_path, "wall")  # an empty file named wall in the current directory
-    result = _upright("run", "wall", *QUICK, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    result = upright("run", "wall", *QUICK, "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert result.returncode in (0, 1), result.stderr
     assert result.stdout.startswith("running wall: Wall-assisted standing-up")
 
 
 def test_earlier_results_are_refused_then_replaced_whole_with_overwrite(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    first = _upright("run", "wall", *QUICK, "--out", str(out))
+    first = upright("run", "wall", *QUICK, "--out", str(out))
     assert first.returncode in (0, 1), first.stderr
     (out / "stale-figure.png").write_bytes(b"old")
-    _one_line_error(_upright("run", "wall", *QUICK, "--out", str(out)), "holds earlier results; --overwrite")
-    again = _upright("run", "wall", *QUICK, "--out", str(out), "--overwrite")
+    one_line_error(upright("run", "wall", *QUICK, "--out", str(out)), "holds earlier results; --overwrite")
+    again = upright("run", "wall", *QUICK, "--out", str(out), "--overwrite")
     assert again.returncode in (0, 1), again.stderr
     assert sorted(p.name for p in out.iterdir()) == ["log.npz", "metrics.json"]  # nothing stale beside them
     metrics = json.loads((out / "metrics.json").read_text())
@@ -151,8 +133,8 @@ def test_two_concurrent_runs_on_one_directory(tmp_path: Path) -> None:
     deadline = time.monotonic() + 120
     while not lock.exists() and time.monotonic() < deadline:
         time.sleep(0.02)
-    second = _upright(*args)
-    _one_line_error(second, "another upright process")
+    second = upright(*args)
+    one_line_error(second, "another upright process")
     stdout, stderr = first.communicate(timeout=300)
     assert first.returncode in (0, 1), stderr
     metrics = json.loads((out / "metrics.json").read_text())

@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from cli_helpers import one_line_error, upright
 from upright.scenarios import load_scenario
 from upright.scenarios.config import ScenarioError
 from upright.sweep.grid import GridAxis
@@ -30,20 +31,6 @@ from upright.sweep.trial import Trial, run_trial
 SHORT = ("run.duration=0.25",)
 # Columns that depend on the machine, not on the trial.
 MACHINE_COLUMNS = {"wall_time"}
-
-
-def _upright(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "upright.cli", *args], capture_output=True, text=True, timeout=600, cwd=cwd
-    )
-
-
-def _one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
-    assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("upright: error: "), result.stderr
-    assert pattern in lines[0], lines[0]
 
 
 # -- statistics -----------------------------------------------------------------------------------------------
@@ -193,9 +180,9 @@ def test_sweep_command_line_errors_are_one_line(tmp_path: Path) -> None:
         (("wall", "--ray", "127.0.0.1:1"), "no Ray head answers there"),
         (("wall", "--ray", "nohost"), "expected HOST:PORT"),
     ]:
-        _one_line_error(_upright("sweep", *args, "--out", out), pattern)
+        one_line_error(upright("sweep", *args, "--out", out), pattern)
     assert not Path(out).exists()  # a refused sweep leaves nothing behind
-    listing = _upright("sweep", "--profiles")
+    listing = upright("sweep", "--profiles")
     assert listing.returncode == 0 and "lab" in listing.stdout and "wide" in listing.stdout
 
 
@@ -213,7 +200,7 @@ def test_a_trial_is_what_upright_run_does(tmp_path: Path) -> None:
     row = run_trial("wall", trial)
     command = shlex.split(row["command"])
     assert command[:3] == ["upright", "run", "wall"] and command[-2] == "--out"
-    ran = _upright(*command[1:-2], "--out", str(tmp_path / "rerun"), "--no-video", "--no-plots")
+    ran = upright(*command[1:-2], "--out", str(tmp_path / "rerun"), "--no-video", "--no-plots")
     assert ran.returncode in (0, 1), ran.stderr
     metrics = json.loads((tmp_path / "rerun" / "metrics.json").read_text())
     assert metrics["category"] == row["category"] and metrics["failure_reason"] == row["failure_reason"]
@@ -240,7 +227,7 @@ GRID_2X2 = ("--grid", "initial.com_x=0.22:0.23:2", "--grid", "strategy.push_acce
 @pytest.mark.slow
 def test_pool_and_ray_give_identical_rows(tmp_path: Path) -> None:
     pytest.importorskip("ray")
-    pool = _upright("sweep", "wall", *GRID_2X2, "--set", "run.duration=0.45", "--workers", "2", "--out",
+    pool = upright("sweep", "wall", *GRID_2X2, "--set", "run.duration=0.45", "--workers", "2", "--out",
                     str(tmp_path / "pool"))  # fmt: skip
     assert pool.returncode == 0, pool.stderr
     rows = _rows(tmp_path / "pool")
@@ -284,9 +271,9 @@ def test_resume_after_a_kill_runs_only_what_is_missing(tmp_path: Path) -> None:
     proc.wait()
     first = pq.read_table(out / "trials.parquet").to_pylist()
     assert 1 <= len(first) < 4
-    refused = _upright(*args, "--out", str(out))
-    _one_line_error(refused, "--resume finishes it")
-    resumed = _upright(*args, "--out", str(out), "--resume")
+    refused = upright(*args, "--out", str(out))
+    one_line_error(refused, "--resume finishes it")
+    resumed = upright(*args, "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(first)} already in" in resumed.stdout
     final = pq.read_table(out / "trials.parquet").to_pylist()

@@ -316,6 +316,14 @@ def field_type(dotted: str) -> Any:
     return node
 
 
+def key_value(scenario: Scenario, dotted: str) -> Any:
+    """The value of a scenario key (``initial.com_x`` -> 0.23)."""
+    node: Any = scenario
+    for part in dotted.split("."):
+        node = getattr(node, part)
+    return node
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """A copy of ``data`` with each ``KEY=VALUE`` applied (the key must exist in `Scenario`)."""
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from upright.scenarios import load_scenario
-from upright.scenarios.config import Scenario, ScenarioError
+from upright.scenarios.config import Scenario, ScenarioError, key_value
 from upright.sweep.grid import GridAxis, grid_cells
 from upright.sweep.profile import Profile, load_profile
 from upright.sweep.trial import Trial, draw_generator, trial_seed
@@ -53,13 +53,6 @@ class Plan:
     trials: tuple[Trial, ...]
 
 
-def _value(scenario: Scenario, key: str) -> float:
-    node: Any = scenario
-    for part in key.split("."):
-        node = getattr(node, part)
-    return float(node)
-
-
 def make_plan(spec: SweepSpec) -> Plan:
     """Check every input and list the trials; `ScenarioError` (one line) for the first thing wrong."""
     if not 1 <= spec.trials <= MAX_TRIALS:
@@ -98,5 +91,5 @@ def make_plan(spec: SweepSpec) -> Plan:
             seed = trial_seed(spec.seed, index)
             draws = profile.draw(draw_generator(seed), scenario) if profile is not None else []
             trials.append(Trial(index, c, seed, tuple(fixed + draws + [f"run.seed={seed}"])))
-    defaults = tuple(_value(base, a.key) for a in axes)
+    defaults = tuple(float(key_value(base, a.key)) for a in axes)
     return Plan(spec, axes, cells, defaults, base, profile, tuple(trials))

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from upright.scenarios.config import Scenario, ScenarioError, field_type
+from upright.scenarios.config import Scenario, ScenarioError, field_type, key_value
 from upright.sweep.grid import format_value
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -72,7 +72,7 @@ class Profile:
             else:
                 out.append(f"{key}={format_value(rng.uniform(low, high))}")
         for key, low, high in self.offset:
-            out.append(f"{key}={format_value(_value(base, key) + rng.uniform(low, high))}")
+            out.append(f"{key}={format_value(float(key_value(base, key)) + rng.uniform(low, high))}")
         if self.shove is not None:
             s = self.shove
             hit = rng.uniform() < s.probability
@@ -98,8 +98,8 @@ class Profile:
             low.append(f"{key}={cast(lo)}")
             high.append(f"{key}={cast(hi)}")
         for key, lo, hi in self.offset:
-            low.append(f"{key}={format_value(_value(base, key) + lo)}")
-            high.append(f"{key}={format_value(_value(base, key) + hi)}")
+            low.append(f"{key}={format_value(float(key_value(base, key)) + lo)}")
+            high.append(f"{key}={format_value(float(key_value(base, key)) + hi)}")
         return low, high
 
 
@@ -111,13 +111,6 @@ def _toml(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
     return format_value(value) if isinstance(value, float) else str(value)
-
-
-def _value(scenario: Scenario, key: str) -> float:
-    node: Any = scenario
-    for part in key.split("."):
-        node = getattr(node, part)
-    return float(node)
 
 
 def profile_names() -> list[str]:
