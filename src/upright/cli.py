@@ -125,8 +125,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, args.overrides)
     out: Path = check_output_path(args.out if args.out is not None else Path("runs") / scenario.name)
-    print(f"running {scenario.name}: {scenario.description}")
     with results_dir(out, overwrite=args.overwrite) as tmp:
+        print(f"running {scenario.name}: {scenario.description}")
         result = run_scenario(
             scenario, tmp, video=not args.no_video, plots=not args.no_plots, view=args.view, progress=print_progress
         )

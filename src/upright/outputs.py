@@ -44,7 +44,7 @@ def lock_file(path: Path, what: Path) -> Iterator[None]:
             path.unlink(missing_ok=True)
             continue
         except OSError as exc:
-            raise UprightError(f"cannot write in {path.parent}: {exc.strerror}") from None
+            raise UprightError(f"{what}: cannot write in {path.parent} ({exc.strerror})") from None
         with os.fdopen(fd, "w") as f:
             f.write(str(os.getpid()))
         break
@@ -83,7 +83,7 @@ def results_dir(out: Path, *, overwrite: bool = False, flag: str = "--out") -> I
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UprightError(f"{flag} {out}: cannot create {parent} ({exc.strerror})") from None
-    with lock_file(parent / f".{out.name}.lock", out):
+    with lock_file(parent / f".{out.name}.lock", Path(f"{flag} {out}")):
         tmp = parent / f".{out.name}.tmp-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         try:
