@@ -9,6 +9,7 @@ import pytest
 
 from upright.scenarios import ScenarioError, load_scenario
 from upright.scenarios.build import build
+from upright.scenarios.config import InfeasibleStart
 from upright.scenarios.run import run_scenario
 
 ENV_GEOMS = {"floor", "seat", "armrest_left", "armrest_right"}
@@ -77,3 +78,17 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
 def test_hands_or_thighs_off_the_chair_or_out_of_reach_are_refused(override: str, message: str) -> None:
     with pytest.raises(ScenarioError, match=message):
         build(load_scenario("chair", [override]))
+
+
+def test_a_start_the_hands_cannot_hold_at_hand_x_is_found_along_the_armrests() -> None:
+    """CoM 3 cm nearer the feet than the default: with the hands at initial.hand_x no sitting posture exists
+    (the forearms vertical, the shoulders at their limits); 3 cm forward on the armrests one does, and it is
+    held at rest. Without the search the start is refused, naming the task that missed."""
+    built = build(load_scenario("chair", ["initial.com_x=-0.17", "run.duration=0.05"]))
+    assert len(built.notes) == 1 and built.notes[0].startswith("hands at x = -0.17 m on the armrests")
+    hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
+    np.testing.assert_allclose([p[0] for p in hands], -0.17, atol=1e-4)
+    np.testing.assert_allclose(built.robot.com(built.q0)[0], -0.17, atol=1e-4)
+    with pytest.raises(InfeasibleStart, match="right_hand tilt misses its target"):
+        build(load_scenario("chair", ["initial.com_x=-0.17", "initial.hand_x_search=0"]))
+    assert build(load_scenario("chair", ["run.duration=0.05"])).notes == ()  # the default needs no search

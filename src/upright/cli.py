@@ -130,6 +130,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = run_scenario(
             scenario, tmp, video=not args.no_video, plots=not args.no_plots, view=args.view, progress=print_progress
         )
+    for note in result.notes:
+        print(f"  note: {note}")
     m = result.metrics
     ev = m.events
     causes = ", ".join(f"{k}: {v}" for k, v in sorted(ev.detach_cause.items())) or "-"

@@ -16,7 +16,7 @@ from upright.errors import SceneError
 from upright.model import RobotModel
 from upright.posture import PostureError, PostureSolution, chair_sit_posture, wall_lean_posture
 from upright.robots import get_robot_spec
-from upright.scenarios.config import InfeasibleStart, Scenario, ScenarioError
+from upright.scenarios.config import HAND_SEARCH_STEP, InfeasibleStart, Scenario, ScenarioError
 from upright.sim.mjcf import CHAIR_LEG, PhysicsConfig
 from upright.sim.scene import ChairConfig, SceneConfig, WallConfig
 from upright.sim.simulator import Push, SensorConfig, Simulator
@@ -27,13 +27,15 @@ ARMREST_NORMAL = np.array([0.0, 0.0, 1.0])
 
 @dataclass
 class Built:
-    """The pieces of one run."""
+    """The pieces of one run; ``notes``: what the set-up changed from the scenario as written, for the user
+    (e.g. where on the armrests the hands went)."""
 
     scenario: Scenario
     robot: RobotModel
     q0: np.ndarray
     sim: Simulator
     controller: StandUp
+    notes: tuple[str, ...] = ()
 
 
 def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig, ContactConfig]:
@@ -114,14 +116,13 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     )
 
 
-def initial_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> PostureSolution:
-    """The scenario's initial posture by inverse kinematics (`upright.posture`), on ``scene`` (`scene_of`)."""
+def _posture(robot: RobotModel, s: Scenario, scene: SceneConfig, hand_x: float) -> PostureSolution:
     i = s.initial
     try:
         if scene.kind == "chair":
             c = scene.chair
             z = c.armrest_height + robot.spec.hands[0].radius
-            hands = (np.array([i.hand_x, 0.5 * i.hand_spacing, z]), np.array([i.hand_x, -0.5 * i.hand_spacing, z]))
+            hands = (np.array([hand_x, 0.5 * i.hand_spacing, z]), np.array([hand_x, -0.5 * i.hand_spacing, z]))
             return chair_sit_posture(
                 robot,
                 seat_height=c.seat_height,
@@ -142,6 +143,44 @@ def initial_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> Postu
         if scene.kind == "wall" and exc.task in {h.name for h in robot.spec.hands}:
             hint = " (out of the arms' reach: bring the wall nearer with scene.wall_distance, or the CoM toward it)"
         raise InfeasibleStart(f"{s.name}: {exc}{hint}") from None
+
+
+def held_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> tuple[PostureSolution, tuple[str, ...]]:
+    """The initial posture, checked on the chair and held at rest (`check_static_feasibility`); and the notes
+    on what it changed. On a chair whose hands cannot be reached or held at ``initial.hand_x``, the hands are
+    tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
+    and over the bars); the first refusal is raised when none holds."""
+    i = s.initial
+    placements = [i.hand_x]
+    if scene.kind == "chair":
+        c = scene.chair
+        back, front = c.armrest_front - c.armrest_length, c.armrest_front
+        steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
+        for k in range(1, steps + 1):
+            placements += [x for x in (i.hand_x - k * HAND_SEARCH_STEP, i.hand_x + k * HAND_SEARCH_STEP)
+                           if back + 0.02 < x < front - 0.02]  # fmt: skip
+    first: InfeasibleStart | None = None
+    for hand_x in placements:
+        try:
+            posture = _posture(robot, s, scene, hand_x)
+            if scene.kind == "chair":
+                check_on_the_chair(robot, posture.q, s, scene.chair)
+            check_static_feasibility(robot, posture.q, s)
+        except InfeasibleStart as exc:
+            first = first or exc
+            continue
+        notes: tuple[str, ...] = ()
+        if hand_x != i.hand_x:
+            notes = (
+                f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
+                f"initial.hand_x = {i.hand_x:g} m ({first})",
+            )
+        return posture, notes
+    assert first is not None
+    if len(placements) > 1:
+        tried = ", ".join(f"{x:.2f}" for x in placements)
+        raise InfeasibleStart(f"{first} (the hands were also tried at x = {tried} m along the armrests)")
+    raise first
 
 
 def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
@@ -196,10 +235,7 @@ def build(s: Scenario) -> Built:
     except SceneError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
     robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
-    posture = initial_posture(robot, s, scene)
-    if s.scene.kind == "chair":
-        check_on_the_chair(robot, posture.q, s, scene.chair)
-    check_static_feasibility(robot, posture.q, s)
+    posture, notes = held_posture(robot, s, scene)
     d = s.disturbance
     pushes = (
         (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=robot.spec.torso_link),)
@@ -223,4 +259,4 @@ def build(s: Scenario) -> Built:
     )
     sim = Simulator(robot, scene, physics=physics, sensors=sensors, pushes=pushes)
     sim.reset(posture.q)
-    return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s))
+    return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s), notes)

@@ -22,6 +22,7 @@ from upright.errors import UprightError
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 SCENE_KINDS = ("wall", "chair", "floor")
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
+HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
 MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
 
 
@@ -71,12 +72,15 @@ class SceneSection:
 class InitialSection:
     """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are
     ``hand_spacing`` apart along y, on the wall at ``hand_height``, or on the chair's armrests at x =
-    ``hand_x`` (the height is then the armrests')."""
+    ``hand_x`` (the height is then the armrests'). On a chair, when no posture reaches or holds the hands at
+    ``hand_x``, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
+    steps, nearest first (0: only ``hand_x``); the run says where they went."""
 
     com_x: float = 0.2
     hand_height: float = 1.1
     hand_spacing: float = 0.6
     hand_x: float = -0.2
+    hand_x_search: float = 0.12
 
 
 @dataclass(frozen=True)
@@ -188,6 +192,7 @@ class Scenario:
             ("initial.hand_height", i.hand_height, 0.0, 2.5, True, False),
             ("initial.hand_spacing", i.hand_spacing, 0.0, 1.5, True, False),
             ("initial.hand_x", i.hand_x, -1.0, 1.0, False, False),
+            ("initial.hand_x_search", i.hand_x_search, 0.0, 0.5, False, False),
             ("contact.hand_max_normal_force", c.hand_max_normal_force, 0.0, 10000.0, True, False),
             ("contact.hand_min_normal_force", c.hand_min_normal_force, 0.0, c.hand_max_normal_force, False, False),
             ("contact.foot_min_normal_force", c.foot_min_normal_force, 0.0, 1000.0, False, False),

@@ -29,9 +29,12 @@ STRIP_TIMES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)  # s, the moments shown i
 
 @dataclass(frozen=True)
 class ScenarioResult:
+    """A run's metrics, the arrays of its log.npz, the files written and the set-up's notes (`Built.notes`)."""
+
     metrics: Metrics
     log: dict[str, np.ndarray]
     written: list[Path]
+    notes: tuple[str, ...] = ()
 
 
 def _largest_sole_tilt(robot: RobotModel, terms: ModelTerms) -> float:
@@ -224,17 +227,20 @@ def run_scenario(
         from upright.plots import write_plots
 
         written += write_plots(log, metrics, controller, out, dataclasses.asdict(scenario.figures))
-    (out / "metrics.json").write_text(json.dumps(metrics_record(metrics, scenario), indent=2) + "\n")  # last
-    return ScenarioResult(metrics, log, written)
+    record_ = metrics_record(metrics, scenario, built.notes)
+    (out / "metrics.json").write_text(json.dumps(record_, indent=2) + "\n")  # last
+    return ScenarioResult(metrics, log, written, built.notes)
 
 
-def metrics_record(metrics: Metrics, scenario: Scenario) -> dict[str, object]:
-    """What metrics.json holds: the metrics, then ``complete`` (written once every other output is), the
-    `upright` version, the scenario as resolved (every key, overrides applied) and its SHA-256."""
+def metrics_record(metrics: Metrics, scenario: Scenario, notes: tuple[str, ...] = ()) -> dict[str, object]:
+    """What metrics.json holds: the metrics, the set-up's ``notes``, then ``complete`` (written once every other
+    output is), the `upright` version, the scenario as resolved (every key, overrides applied) and its
+    SHA-256."""
     resolved = dataclasses.asdict(scenario)
     digest = hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
     return {
         **metrics.as_json(),
+        "notes": list(notes),
         "complete": True,
         "upright_version": __version__,
         "scenario": resolved,

@@ -74,6 +74,7 @@ def run_trial(scenario: str, trial: Trial) -> dict[str, Any]:
     except ScenarioError as exc:
         row.update(status="refused", failure_reason=str(exc))
         return row
+    row["notes"] = "; ".join(built.notes)
     try:
         _, metrics = record(built)
     except SimulationError as exc:
