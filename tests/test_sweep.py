@@ -3,6 +3,7 @@ local Ray instance (short runs), resumed after a kill."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -314,3 +315,46 @@ def test_map_marks_refused_cells_and_the_default(tmp_path: Path) -> None:
     grey = np.all(np.abs(image[..., :3] - 0.85) < 0.02, axis=-1).mean()
     assert grey > 0.02  # the refused cell is drawn, grey
     assert not math.isnan(float(image.mean()))
+
+
+def _sweep_in_background(out: Path, trials: int = 6) -> subprocess.Popen[str]:
+    args = ("sweep", "wall", "--random", "lab", "--trials", str(trials), "--set", "run.duration=0.6", "--workers", "1")
+    return subprocess.Popen([sys.executable, "-m", "upright.cli", *args, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+
+
+def _wait_for_rows(out: Path, proc: subprocess.Popen[str]) -> None:
+    deadline = time.monotonic() + 300
+    while not (out / "trials.parquet").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_finished_trials_and_says_so(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    proc = _sweep_in_background(out)
+    _wait_for_rows(out, proc)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the sweep and its workers
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130 and "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("upright: interrupted;")
+    kept = pq.read_table(out / "trials.parquet").num_rows
+    summary = json.loads((out / "summary.json").read_text())
+    assert 1 <= kept < 6 and summary["complete"] is False and summary["overall"]["trials"] == kept
+
+
+@pytest.mark.slow
+def test_a_worker_that_dies_is_one_line_and_the_rows_are_kept(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    proc = _sweep_in_background(out)
+    _wait_for_rows(out, proc)
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    workers = [int(p) for p in children if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_text()]
+    assert workers
+    for pid in workers:  # a crash of the worker (not of multiprocessing's resource tracker)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("upright: error: a worker process died")  # after the progress
+    assert pq.read_table(out / "trials.parquet").num_rows >= 1

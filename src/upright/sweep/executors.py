@@ -6,9 +6,11 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 import socket
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from upright.errors import UprightError
@@ -24,17 +26,30 @@ SINGLE_THREAD_ENV = {
 }
 
 
+def _ignore_interrupts() -> None:
+    """A worker leaves Ctrl-C to the sweep, which keeps the finished rows and cancels the rest."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_on_pool(scenario: str, trials: Sequence[Trial], workers: int) -> Iterator[dict[str, Any]]:
     """Run ``trials`` on ``workers`` fresh processes (spawned, one trial each at a time); yield rows as they
     finish. Closing the iterator early (Ctrl-C) cancels the trials not started."""
     os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers before they import numpy
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_interrupts
+    )
     try:
         pending: set[Future[dict[str, Any]]] = {pool.submit(run_trial, scenario, t) for t in trials}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                yield future.result()
+                try:
+                    yield future.result()
+                except BrokenProcessPool:
+                    raise UprightError(
+                        "a worker process died (out of memory, or a crash in a native library); the finished "
+                        "trials are kept and --resume runs the rest"
+                    ) from None
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 
