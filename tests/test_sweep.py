@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cli_helpers import one_line_error, upright
-from upright.scenarios import load_scenario
+from upright.scenarios import load_scenario, read_scenario
 from upright.scenarios.config import ScenarioError
 from upright.sweep.grid import GridAxis
 from upright.sweep.plan import SweepSpec, make_plan
@@ -190,7 +190,7 @@ def test_sweep_command_line_errors_are_one_line(tmp_path: Path) -> None:
 # -- trials ------------------------------------------------------------------------------------------------------
 def test_a_start_that_cannot_be_held_is_refused_not_failed() -> None:
     trial = Trial(0, 0, 1, ("contact.hand_max_normal_force=1", "contact.hand_min_normal_force=0", *SHORT))
-    row = run_trial("wall", trial)
+    row = run_trial("wall", read_scenario("wall"), trial)
     assert row["status"] == "refused" and row["success"] is False and row["category"] is None
     assert "hand normal-force limit of 1 N" in row["failure_reason"]
 
@@ -198,7 +198,7 @@ def test_a_start_that_cannot_be_held_is_refused_not_failed() -> None:
 def test_a_trial_is_what_upright_run_does(tmp_path: Path) -> None:
     """The row's figures equal the metrics.json of the printed re-run command."""
     trial = make_plan(SweepSpec("wall", profile="lab", sets=("run.duration=0.4",), seed=5)).trials[0]
-    row = run_trial("wall", trial)
+    row = run_trial("wall", read_scenario("wall"), trial)
     command = shlex.split(row["command"])
     assert command[:3] == ["upright", "run", "wall"] and command[-2] == "--out"
     ran = upright(*command[1:-2], "--out", str(tmp_path / "rerun"), "--no-video", "--no-plots")
@@ -358,3 +358,23 @@ def test_a_worker_that_dies_is_one_line_and_the_rows_are_kept(tmp_path: Path) ->
     assert proc.returncode == 2 and "Traceback" not in stderr, stderr
     assert stderr.strip().splitlines()[-1].startswith("upright: error: a worker process died")  # after the progress
     assert pq.read_table(out / "trials.parquet").num_rows >= 1
+
+
+def test_a_sweep_runs_the_scenario_as_it_was_when_it_began(tmp_path: Path) -> None:
+    """The plan reads the scenario file once: an edit during the sweep changes no trial, and --resume after an
+    edit is refused (the file's hash is in sweep.json)."""
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text((Path(__file__).parents[1] / "src/upright/scenarios/wall.toml").read_text())
+    plan = make_plan(SweepSpec(str(scenario), sets=("run.duration=0.02",)))
+    scenario.write_text(scenario.read_text().replace("com_x = 0.23", "com_x = 0.30"))
+    row = run_trial(str(scenario), plan.data, plan.trials[0])
+    assert row["status"] != "refused" and plan.base.initial.com_x == 0.23
+    out = str(tmp_path / "s")
+    first = upright("sweep", str(scenario), "--set", "run.duration=0.02", "--out", out)
+    assert first.returncode == 0, first.stderr
+    assert json.loads((Path(out) / "sweep.json").read_text())["scenario_sha256"] == make_plan(
+        SweepSpec(str(scenario), sets=("run.duration=0.02",))
+    ).data_sha256
+    scenario.write_text(scenario.read_text().replace("com_x = 0.30", "com_x = 0.22"))
+    one_line_error(upright("sweep", str(scenario), "--set", "run.duration=0.02", "--out", out, "--resume"),
+                   "the scenario file changed since this sweep began")  # fmt: skip

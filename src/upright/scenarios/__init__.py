@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 from upright.scenarios.config import Scenario, ScenarioError, apply_overrides, load_toml, scenario_from_dict
 
@@ -24,6 +25,11 @@ def is_path(name_or_path: str) -> bool:
 def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
     """A shipped scenario by name, or a scenario file by path (`is_path`), with ``KEY=VALUE`` overrides
     applied. A file with none of the scenario's sections is refused: it would silently run the defaults."""
+    return scenario_from_dict(apply_overrides(read_scenario(name_or_path), overrides or []))
+
+
+def read_scenario(name_or_path: str) -> dict[str, Any]:
+    """The parsed TOML of a shipped scenario or a scenario file, before overrides (see `load_scenario`)."""
     if is_path(name_or_path):
         path = Path(name_or_path)
         data = load_toml(path)
@@ -39,7 +45,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scen
             f"unknown scenario {name_or_path!r} (known: {', '.join(scenario_names())}; a file needs a / or .toml, "
             f"e.g. ./{name_or_path}.toml)"
         )
-    return scenario_from_dict(apply_overrides(data, overrides or []))
+    return data
 
 
 def describe(name: str) -> str:
@@ -47,4 +53,4 @@ def describe(name: str) -> str:
     return str(load_toml(SCENARIO_DIR / f"{name}.toml").get("description", ""))
 
 
-__all__ = ["Scenario", "ScenarioError", "describe", "load_scenario", "scenario_names"]
+__all__ = ["Scenario", "ScenarioError", "describe", "load_scenario", "read_scenario", "scenario_names"]

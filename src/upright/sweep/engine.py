@@ -83,6 +83,7 @@ def build_summary(plan: Plan, rows: list[dict[str, Any]], complete: bool) -> dic
         "profile": plan.profile.name if plan.profile else None,
         "trials_per_cell": plan.spec.trials,
         "spec": plan.spec.as_json(),
+        "scenario_sha256": plan.data_sha256,
         "grid": [
             {"key": a.key, "values": list(a.values), "default": d}
             for a, d in zip(plan.axes, plan.defaults, strict=True)
@@ -110,7 +111,8 @@ def run_sweep(
     if ray_address is not None:
         connect_ray(ray_address)  # before the directory is touched: a wrong address leaves nothing behind
     with store.locked(out):
-        existing = store.prepare(out, spec.as_json(), resume=resume, overwrite=overwrite)
+        recorded = {**spec.as_json(), "scenario_sha256": plan.data_sha256}
+        existing = store.prepare(out, recorded, resume=resume, overwrite=overwrite)
         done = {int(r["trial"]) for r in existing}
         rows = [r for r in existing if int(r["trial"]) < len(plan.trials)]
         todo = [t for t in plan.trials if t.index not in done]
@@ -118,9 +120,9 @@ def run_sweep(
             on_start(plan, len(todo))
         source: Iterator[dict[str, Any]]
         if ray_address is not None:
-            source = run_on_ray(spec.scenario, todo)
+            source = run_on_ray(spec.scenario, plan.data, todo)
         else:
-            source = run_on_pool(spec.scenario, todo, workers)
+            source = run_on_pool(spec.scenario, plan.data, todo, workers)
         complete = False
         try:
             if todo:

@@ -31,7 +31,9 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_on_pool(scenario: str, trials: Sequence[Trial], workers: int) -> Iterator[dict[str, Any]]:
+def run_on_pool(
+    scenario: str, data: dict[str, Any], trials: Sequence[Trial], workers: int
+) -> Iterator[dict[str, Any]]:
     """Run ``trials`` on ``workers`` fresh processes (spawned, one trial each at a time); yield rows as they
     finish. Closing the iterator early (Ctrl-C) cancels the trials not started."""
     os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers before they import numpy
@@ -39,7 +41,7 @@ def run_on_pool(scenario: str, trials: Sequence[Trial], workers: int) -> Iterato
         max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_interrupts
     )
     try:
-        pending: set[Future[dict[str, Any]]] = {pool.submit(run_trial, scenario, t) for t in trials}
+        pending: set[Future[dict[str, Any]]] = {pool.submit(run_trial, scenario, data, t) for t in trials}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
@@ -82,13 +84,14 @@ def connect_ray(address: str) -> None:
         raise UprightError(f"--ray {address}: cannot connect to a Ray cluster ({str(exc).splitlines()[0]})") from None
 
 
-def run_on_ray(scenario: str, trials: Sequence[Trial]) -> Iterator[dict[str, Any]]:
+def run_on_ray(scenario: str, data: dict[str, Any], trials: Sequence[Trial]) -> Iterator[dict[str, Any]]:
     """Run ``trials`` as Ray tasks (one CPU each) on the cluster `connect_ray` joined; yield rows as they
     finish. Every node needs `upright` installed (``pip install upright[ray]``)."""
     import ray
 
     remote = ray.remote(num_cpus=1, max_retries=1)(run_trial)
-    pending = [remote.remote(scenario, t) for t in trials]
+    shared = ray.put(data)
+    pending = [remote.remote(scenario, shared, t) for t in trials]
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

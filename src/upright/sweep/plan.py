@@ -3,11 +3,13 @@ checked before the first trial runs."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 from typing import Any
 
-from upright.scenarios import load_scenario
-from upright.scenarios.config import Scenario, ScenarioError, key_value
+from upright.scenarios import read_scenario
+from upright.scenarios.config import Scenario, ScenarioError, apply_overrides, key_value, scenario_from_dict
 from upright.sweep.grid import GridAxis, grid_cells
 from upright.sweep.profile import Profile, load_profile
 from upright.sweep.trial import Trial, draw_generator, trial_seed
@@ -41,10 +43,13 @@ class SweepSpec:
 
 @dataclass(frozen=True)
 class Plan:
-    """The checked sweep: its axes, the cells (grid values), the default start's value of each key, the
-    scenario as it stands without the grid, and every trial."""
+    """The checked sweep: the scenario file's content as read once (``data``; every trial runs from it, so an
+    edit of the file during the sweep changes nothing) and its SHA-256, the axes, the cells (grid values), the
+    default start's value of each key, the scenario as it stands without the grid, and every trial."""
 
     spec: SweepSpec
+    data: dict[str, Any]
+    data_sha256: str
     axes: tuple[GridAxis, ...]
     cells: tuple[tuple[float, ...], ...]
     defaults: tuple[float, ...]
@@ -59,7 +64,13 @@ def make_plan(spec: SweepSpec) -> Plan:
         raise ScenarioError(f"--trials must be from 1 to {MAX_TRIALS}, got {spec.trials}")
     if spec.seed < 0:
         raise ScenarioError(f"--seed must be >= 0, got {spec.seed}")
-    base = load_scenario(spec.scenario, list(spec.sets))
+    data = read_scenario(spec.scenario)
+    digest = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+    def load(overrides: list[str]) -> Scenario:
+        return scenario_from_dict(apply_overrides(data, overrides))
+
+    base = load(list(spec.sets))
     axes = tuple(GridAxis.parse(text) for text in spec.grid)
     cells = tuple(grid_cells(axes))
     if len(cells) * spec.trials > MAX_TRIALS:
@@ -79,11 +90,11 @@ def make_plan(spec: SweepSpec) -> Plan:
     for c, cell in enumerate(cells):
         cell_sets = [axis.override(x) for axis, x in zip(axes, cell, strict=True)]
         fixed = list(spec.sets) + cell_sets
-        scenario = load_scenario(spec.scenario, fixed)  # the cell's values in range
+        scenario = load(fixed)  # the cell's values in range
         if profile is not None:
             for extreme in profile.extremes(scenario):
                 try:
-                    load_scenario(spec.scenario, fixed + extreme)
+                    load(fixed + extreme)
                 except ScenarioError as exc:
                     raise ScenarioError(f"profile {profile.name}: {exc}") from None
         for j in range(spec.trials):
@@ -92,4 +103,4 @@ def make_plan(spec: SweepSpec) -> Plan:
             draws = profile.draw(draw_generator(seed), scenario) if profile is not None else []
             trials.append(Trial(index, c, seed, tuple(fixed + draws + [f"run.seed={seed}"])))
     defaults = tuple(float(key_value(base, a.key)) for a in axes)
-    return Plan(spec, axes, cells, defaults, base, profile, tuple(trials))
+    return Plan(spec, data, digest, axes, cells, defaults, base, profile, tuple(trials))

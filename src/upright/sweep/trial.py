@@ -1,8 +1,9 @@
 """One trial of a sweep: exactly what ``upright run`` does with its overrides, without video, plots or files.
 
-A trial is a pure function of (scenario, overrides): its seed is one of the overrides (``run.seed``, which
-seeds the sensor noise and the simulated links' perturbation), so the pool, Ray and a re-run of one trial with
-``upright run`` give the same row (but for ``wall_time``).
+A trial is a pure function of (scenario content, overrides): its seed is one of the overrides (``run.seed``,
+which seeds the sensor noise and the simulated links' perturbation), so the pool, Ray and a re-run of one trial
+with ``upright run`` give the same row (but for ``wall_time``). The scenario's content is read once by the plan
+and sent with each trial, so that editing the file during a sweep does not change it.
 """
 
 from __future__ import annotations
@@ -15,9 +16,8 @@ from typing import Any
 import numpy as np
 
 from upright.errors import SimulationError
-from upright.scenarios import load_scenario
 from upright.scenarios.build import build
-from upright.scenarios.config import ScenarioError, parse_override
+from upright.scenarios.config import ScenarioError, apply_overrides, parse_override, scenario_from_dict
 from upright.scenarios.run import record
 
 STATUSES = ("success", "failure", "refused")
@@ -54,9 +54,10 @@ class Trial:
         return {".".join(path): value for path, value in map(parse_override, self.overrides)}
 
 
-def run_trial(scenario: str, trial: Trial) -> dict[str, Any]:
-    """Run one trial; return its row (see `upright.sweep.engine` for the columns). Never raises for what the
-    trial itself does: a refused start, a diverging simulation and a controller exception are rows too."""
+def run_trial(scenario: str, data: dict[str, Any], trial: Trial) -> dict[str, Any]:
+    """Run one trial of the scenario named ``scenario`` whose file content is ``data``; return its row (see
+    `upright.sweep.engine` for the columns). Never raises for what the trial itself does: a refused start, a
+    diverging simulation and a controller exception are rows too."""
     row: dict[str, Any] = {
         "trial": trial.index,
         "cell": trial.cell,
@@ -70,7 +71,7 @@ def run_trial(scenario: str, trial: Trial) -> dict[str, Any]:
     }
     row.update(trial.params())
     try:
-        built = build(load_scenario(scenario, list(trial.overrides)))
+        built = build(scenario_from_dict(apply_overrides(data, list(trial.overrides))))
     except ScenarioError as exc:
         row.update(status="refused", failure_reason=str(exc))
         return row
