@@ -142,3 +142,23 @@ def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Pa
         assert np.abs(log["dcm"] - log["dcm_measured"]).max() > 1e-4
         verdicts.append((result.metrics.success, result.metrics.category))
     assert verdicts == [(True, None), (True, None)]
+
+
+def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp_path: Path) -> None:
+    """Wall, CoM 0.25 m: (16)-(17) with the observer's VRP (as printed) fire while the hands' push is still in
+    it; the hands let go at the switch with a DCM the feet cannot bring back, and Talos falls forward. With the
+    VRP clamped to what the feet can hold (the wall scenario's setting) the push goes on until the elbows
+    reach the singularity, and it stands up."""
+    start = ["initial.com_x=0.25"]
+    paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
+                         video=False, plots=False)  # fmt: skip
+    feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
+    assert not paper.metrics.success and paper.metrics.category == "fell_forward"
+    assert paper.metrics.events.detach_cause == {"left_hand": "switch", "right_hand": "switch"}
+    k = int(np.argmax(paper.log["phase"] == 2))
+    assert paper.log["dcm_estimate"][k, 0] > 0.06  # the DCM at the paper's switch, near the usable CoP edge
+    m = feet.metrics
+    assert m.success, m.failure_reason
+    assert m.events.detach_cause == {"left_hand": "singularity", "right_hand": "singularity"}
+    assert m.events.switch is not None and m.events.hand_detach_left is not None
+    assert 0.0 < m.events.switch - m.events.hand_detach_left <= 0.05  # the paper's order, within 50 ms

@@ -96,6 +96,12 @@ class StandUpConfig:
         min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m).
         cam: gains and rate limits of the whole-body motion optimizer (10).
         cam_kd, cam_kp: K_d^l (1/s) and K_p^l (1/s^2) of (21).
+        switch_vrp_margin: None: (16)-(17) take the observer's VRP, as printed. A margin (m): they take it
+            clamped along x to the feet's support polygon shrunk by that margin (the CoP range the foot
+            contacts allow), the most the feet alone can hold once the hands (and the seat) let go at the
+            switch. Beyond the paper: with the hands' push still in the VRP, (17) fired with a DCM that the
+            feet could not bring back (Talos, wall, CoM 0.25 m: switch at DCM 0.071 m, the CoM stopped 0.10 m
+            ahead of the feet centre, beyond the usable CoP edge of 0.07 m, and fell forward).
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
     """
@@ -115,6 +121,7 @@ class StandUpConfig:
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     max_height_gain: float = 0.02
     min_height_drop: float = 0.06
+    switch_vrp_margin: float | None = None
     cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
     cam_kd: float = 20.0
     cam_kp: float = 100.0
@@ -189,6 +196,8 @@ class StandUp:
         self.min_height = standing_height - self.config.min_height_drop
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
         (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
+        margin = self.config.switch_vrp_margin
+        self._switch_vrp_x = None if margin is None else robot.support_box(margin)[0]
         self._half_width = max(-y_lo, y_hi)
         self.final_height: float | None = None
         self._switch_time: float | None = None
@@ -221,7 +230,8 @@ class StandUp:
         est = self.observer.update(self._last_force, terms.com, terms.com_velocity)
         xi = dcm.dcm(est.position, est.velocity, self.b)
         v = dcm.vrp(est.position, est.acceleration, self.b)
-        cut_x = float(dcm.cutoff_dcm(v[0], 0.0, self.alpha))
+        v_switch = float(v[0]) if self._switch_vrp_x is None else float(np.clip(v[0], *self._switch_vrp_x))
+        cut_x = float(dcm.cutoff_dcm(v_switch, 0.0, self.alpha))
 
         if self.phase is Phase.BALANCE and t >= cfg.push_start - 1e-12:
             self.phase = Phase.PUSH
@@ -232,7 +242,7 @@ class StandUp:
                     q_elbow = terms.q[7 + self._elbow[hand]]
                     if abs(q_elbow - self.robot.spec.elbow_straight) < cfg.elbow_threshold:
                         self._release(hand, t, terms, "singularity")
-            if dcm.switch_condition(float(xi[0]), float(v[0]), 0.0, self.alpha):  # (17)
+            if dcm.switch_condition(float(xi[0]), v_switch, 0.0, self.alpha):  # (17)
                 self._start_rising(t, xi, v, terms)
         if self.phase is Phase.RISING:
             self._check_settled(t, est.velocity, xi)

@@ -80,6 +80,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         elbow_threshold=math.radians(st.elbow_threshold_deg),
         hand_release_time=st.hand_release_time,
         seat_release_time=st.seat_release_time,
+        switch_vrp_margin=s.contact.foot_cop_margin if st.switch_vrp_on_feet else None,
         use_cam=st.use_cam,
     )
     return StandUp(robot, wbc, q0, config)

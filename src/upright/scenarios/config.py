@@ -98,7 +98,9 @@ class ContactSection:
 
 @dataclass(frozen=True)
 class StrategySection:
-    """The strategy's parameters (see `upright.control.standup.StandUpConfig`)."""
+    """The strategy's parameters (see `upright.control.standup.StandUpConfig`). ``switch_vrp_on_feet``: the
+    switch (16)-(17) takes the VRP clamped to the feet's usable CoP range (``contact.foot_cop_margin`` inside
+    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP."""
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
@@ -107,6 +109,7 @@ class StrategySection:
     elbow_threshold_deg: float = 40.0
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
+    switch_vrp_on_feet: bool = False
     use_cam: bool = True
 
 
