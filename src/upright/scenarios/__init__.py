@@ -6,7 +6,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from upright.scenarios.config import Scenario, ScenarioError, apply_overrides, load_toml, scenario_from_dict
+from upright.scenarios.config import Scenario, ScenarioError, load_toml, scenario_with
 
 SCENARIO_DIR = Path(__file__).parent
 
@@ -25,7 +25,7 @@ def is_path(name_or_path: str) -> bool:
 def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
     """A shipped scenario by name, or a scenario file by path (`is_path`), with ``KEY=VALUE`` overrides
     applied. A file with none of the scenario's sections is refused: it would silently run the defaults."""
-    return scenario_from_dict(apply_overrides(read_scenario(name_or_path), overrides or []))
+    return scenario_with(read_scenario(name_or_path), overrides or [])
 
 
 def read_scenario(name_or_path: str) -> dict[str, Any]:

@@ -8,6 +8,8 @@ TOML (``--set 'disturbance.push_force=[-100, 0, 0]'``).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import re
 import tomllib
@@ -282,6 +284,16 @@ def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
             raise ScenarioError(f"unknown key {dotted!r} (known: {known})")
         kwargs[key] = _convert(value, hints[key], dotted)
     return cls(**kwargs)
+
+
+def json_sha256(data: Any) -> str:
+    """The SHA-256 of ``data`` as canonical JSON (sorted keys): a scenario's or a file's fingerprint."""
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def scenario_with(data: dict[str, Any], overrides: list[str]) -> Scenario:
+    """A `Scenario` from a scenario file's parsed TOML with ``KEY=VALUE`` overrides applied, every key checked."""
+    return scenario_from_dict(apply_overrides(data, overrides))
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:

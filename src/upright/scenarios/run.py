@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -22,7 +21,7 @@ from upright.metrics import Events, Metrics, SupportPolygon, evaluate
 from upright.model import ModelTerms, RobotModel
 from upright.run import RunLog, simulate
 from upright.scenarios.build import Built, build
-from upright.scenarios.config import Scenario, ScenarioError
+from upright.scenarios.config import Scenario, ScenarioError, json_sha256
 
 STRIP_TIMES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)  # s, the moments shown in frames.png
 
@@ -237,14 +236,13 @@ def metrics_record(metrics: Metrics, scenario: Scenario, notes: tuple[str, ...] 
     output is), the `upright` version, the scenario as resolved (every key, overrides applied) and its
     SHA-256."""
     resolved = dataclasses.asdict(scenario)
-    digest = hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
     return {
         **metrics.as_json(),
         "notes": list(notes),
         "complete": True,
         "upright_version": __version__,
         "scenario": resolved,
-        "scenario_sha256": digest,
+        "scenario_sha256": json_sha256(resolved),
     }
 
 

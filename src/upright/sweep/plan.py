@@ -3,13 +3,11 @@ checked before the first trial runs."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass
 from typing import Any
 
 from upright.scenarios import read_scenario
-from upright.scenarios.config import Scenario, ScenarioError, apply_overrides, key_value, scenario_from_dict
+from upright.scenarios.config import Scenario, ScenarioError, json_sha256, key_value, scenario_with
 from upright.sweep.grid import GridAxis, grid_cells
 from upright.sweep.profile import Profile, load_profile
 from upright.sweep.trial import Trial, draw_generator, trial_seed
@@ -65,12 +63,7 @@ def make_plan(spec: SweepSpec) -> Plan:
     if spec.seed < 0:
         raise ScenarioError(f"--seed must be >= 0, got {spec.seed}")
     data = read_scenario(spec.scenario)
-    digest = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
-
-    def load(overrides: list[str]) -> Scenario:
-        return scenario_from_dict(apply_overrides(data, overrides))
-
-    base = load(list(spec.sets))
+    base = scenario_with(data, list(spec.sets))
     axes = tuple(GridAxis.parse(text) for text in spec.grid)
     cells = tuple(grid_cells(axes))
     if len(cells) * spec.trials > MAX_TRIALS:
@@ -90,11 +83,11 @@ def make_plan(spec: SweepSpec) -> Plan:
     for c, cell in enumerate(cells):
         cell_sets = [axis.override(x) for axis, x in zip(axes, cell, strict=True)]
         fixed = list(spec.sets) + cell_sets
-        scenario = load(fixed)  # the cell's values in range
+        scenario = scenario_with(data, fixed)  # the cell's values in range
         if profile is not None:
             for extreme in profile.extremes(scenario):
                 try:
-                    load(fixed + extreme)
+                    scenario_with(data, fixed + extreme)
                 except ScenarioError as exc:
                     raise ScenarioError(f"profile {profile.name}: {exc}") from None
         for j in range(spec.trials):
@@ -103,4 +96,4 @@ def make_plan(spec: SweepSpec) -> Plan:
             draws = profile.draw(draw_generator(seed), scenario) if profile is not None else []
             trials.append(Trial(index, c, seed, tuple(fixed + draws + [f"run.seed={seed}"])))
     defaults = tuple(float(key_value(base, a.key)) for a in axes)
-    return Plan(spec, data, digest, axes, cells, defaults, base, profile, tuple(trials))
+    return Plan(spec, data, json_sha256(data), axes, cells, defaults, base, profile, tuple(trials))

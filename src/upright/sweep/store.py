@@ -52,19 +52,22 @@ def prepare(out: Path, spec: dict[str, Any], *, resume: bool, overwrite: bool) -
             old = None
         if not resume:
             raise UprightError(f"--out {out}: holds a sweep already; --resume finishes it, --overwrite replaces it")
-        if isinstance(old, dict) and {k: v for k, v in old.items() if k != "scenario_sha256"} == {
-            k: v for k, v in spec.items() if k != "scenario_sha256"
-        } and old != spec:
-            raise UprightError(
-                f"--out {out}: the scenario file changed since this sweep began; --overwrite starts it again"
-            )
         if old != spec:
+            same_sweep = isinstance(old, dict) and _without_hash(old) == _without_hash(spec)
+            if same_sweep:
+                raise UprightError(
+                    f"--out {out}: the scenario file changed since this sweep began; --overwrite starts it again"
+                )
             raise UprightError(f"--out {out}: holds a different sweep ({old}); --overwrite replaces it")
         return read_rows(out)
     for name in FILES:
         (out / name).unlink(missing_ok=True)
     write_json(spec_file, spec)
     return []
+
+
+def _without_hash(spec: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in spec.items() if k != "scenario_sha256"}
 
 
 def read_rows(out: Path) -> list[dict[str, Any]]:

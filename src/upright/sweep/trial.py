@@ -17,7 +17,7 @@ import numpy as np
 
 from upright.errors import SimulationError
 from upright.scenarios.build import build
-from upright.scenarios.config import ScenarioError, apply_overrides, parse_override, scenario_from_dict
+from upright.scenarios.config import ScenarioError, parse_override, scenario_with
 from upright.scenarios.run import record
 
 STATUSES = ("success", "failure", "refused")
@@ -71,7 +71,7 @@ def run_trial(scenario: str, data: dict[str, Any], trial: Trial) -> dict[str, An
     }
     row.update(trial.params())
     try:
-        built = build(scenario_from_dict(apply_overrides(data, list(trial.overrides))))
+        built = build(scenario_with(data, list(trial.overrides)))
     except ScenarioError as exc:
         row.update(status="refused", failure_reason=str(exc))
         return row
