@@ -372,9 +372,10 @@ def test_a_sweep_runs_the_scenario_as_it_was_when_it_began(tmp_path: Path) -> No
     out = str(tmp_path / "s")
     first = upright("sweep", str(scenario), "--set", "run.duration=0.02", "--out", out)
     assert first.returncode == 0, first.stderr
-    assert json.loads((Path(out) / "sweep.json").read_text())["scenario_sha256"] == make_plan(
-        SweepSpec(str(scenario), sets=("run.duration=0.02",))
-    ).data_sha256
+    assert (
+        json.loads((Path(out) / "sweep.json").read_text())["scenario_sha256"]
+        == make_plan(SweepSpec(str(scenario), sets=("run.duration=0.02",))).data_sha256
+    )
     scenario.write_text(scenario.read_text().replace("com_x = 0.30", "com_x = 0.22"))
     one_line_error(upright("sweep", str(scenario), "--set", "run.duration=0.02", "--out", out, "--resume"),
                    "the scenario file changed since this sweep began")  # fmt: skip

@@ -9,6 +9,11 @@ the CoM's and the DCM's horizontal positions lie inside the support polygon of t
 roll and pitch <= 10 degrees; CoM height >= 0.85 x the standing CoM height; and at the end the CoM speed is
 <= 0.05 m/s. ``settled`` is the earliest time from which all of that holds.
 
+**With a push** (a disturbance from ``t_p`` to ``t_e``), the deadline for ``settled`` is the later of 3.1 s
+and ``t_e + RECOVERY_TIME``: the robot has to stand still again within 2 s of the push's end, never having
+fallen. A push that comes after 3.1 s must find the robot standing: all of the above (but the final speed)
+from some time <= 3.1 s until ``t_p``.
+
 **Category** of a failed run, one of `CATEGORIES`, from the first fall criterion met (`fell_forward`,
 `fell_backward`, `fell_sideways`: the base tilted past 45 degrees or the CoM dropped, in the direction of the
 CoM from the support polygon's centre at that tick, +x forward; `body_touched`: a body other than the feet
@@ -26,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 SETTLE_DEADLINE = 3.1  # s
+RECOVERY_TIME = 2.0  # s after a push's end to stand still again
 MAX_TILT_STANDING = 10.0  # deg
 MAX_TILT_FALL = 45.0  # deg
 RELEASE_GRACE = 0.3  # s a released hand or seat surface may still touch while it lets go
@@ -123,6 +129,15 @@ def fall_direction(offset_xy: np.ndarray) -> str:
     return "fell_forward" if dx >= 0.0 else "fell_backward"
 
 
+def _stood_until(t: np.ndarray, good: np.ndarray, until: float) -> bool:
+    """``good`` holds from some time <= SETTLE_DEADLINE up to ``until`` (s)."""
+    before = t < until
+    if not before.any() or not good[before][-1]:
+        return False
+    bad = np.flatnonzero(~good[before])
+    return bad.size == 0 or float(t[bad[-1] + 1]) <= SETTLE_DEADLINE
+
+
 def evaluate(
     *,
     t: np.ndarray,
@@ -143,11 +158,12 @@ def evaluate(
     qp_failures: int,
     wall_time: float,
     diverged: str | None = None,
+    push: tuple[float, float] | None = None,
 ) -> Metrics:
     """The metrics of the module docstring. ``supports`` maps each body that may touch the environment before
     it lets go (a hand, a thigh) to the time its contact was released (s; None: never released). ``diverged``:
     why the simulation stopped after the last row (a fall of category ``diverged`` there, unless one came
-    first)."""
+    first). ``push``: (start, end) of a disturbance (s), for the deadlines of the module docstring."""
     n = len(t)
     finite = np.isfinite(q).all(axis=1) & np.isfinite(com).all(axis=1)
     tilt = tilt_degrees(np.nan_to_num(q))
@@ -200,12 +216,17 @@ def evaluate(
     final_speed = float(np.linalg.norm(com_velocity[-1]))
     if diverged is not None:
         settled = None
-    success = not fall and settled is not None and settled <= SETTLE_DEADLINE and final_speed <= 0.05
+    deadline = SETTLE_DEADLINE if push is None else max(SETTLE_DEADLINE, push[1] + RECOVERY_TIME)
+    stood = push is None or push[0] <= SETTLE_DEADLINE or _stood_until(t, good, push[0])
+    success = not fall and stood and settled is not None and settled <= deadline and final_speed <= 0.05
     if not success and reason is None:
-        if settled is None:
+        if not stood:
+            assert push is not None
+            reason = f"it was not standing still by {SETTLE_DEADLINE} s, before the push at {push[0]:.2f} s"
+        elif settled is None:
             reason = "it did not settle inside the support polygon upright"
-        elif settled > SETTLE_DEADLINE:
-            reason = f"it settled at {settled:.2f} s, after the {SETTLE_DEADLINE} s deadline"
+        elif settled > deadline:
+            reason = f"it settled at {settled:.2f} s, after the {deadline:.2f} s deadline"
         else:
             reason = f"the CoM still moves at {final_speed:.3f} m/s at the end"
     if not success and category is None:

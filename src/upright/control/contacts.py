@@ -130,14 +130,26 @@ class SurfaceContact(Contact):
     def __init__(self, name: str, sole: SoleSpec, config: ContactConfig) -> None:
         super().__init__(name, config)
         self.sole = sole
+        self.cop_margin = config.cop_margin
+        self._local = self._rows(config.cop_margin)
+
+    def set_cop_margin(self, margin: float) -> None:
+        """Keep the CoP ``margin`` (m) inside the sole's edges from now on, in place of the config's."""
+        self._local = self._rows(margin)
+        self.cop_margin = margin
+
+    def _rows(self, m: float) -> np.ndarray:
+        """Rows on the local wrench (fx, fy, fz, mx, my, mz), sole frame, with CoP margin ``m``; bounds come per
+        tick."""
+        config, sole, name = self.config, self.sole, self.name
         mu = config.friction / math.sqrt(2.0)
-        m = config.cop_margin
+        if m < 0.0:
+            raise ContactError(f"contact {name!r}: cop_margin must be >= 0, got {m}")
         (x0, x1), (y0, y1) = (sole.x_range[0] + m, sole.x_range[1] - m), (sole.y_range[0] + m, sole.y_range[1] - m)
         if x0 >= x1 or y0 >= y1:
             raise ContactError(f"contact {name!r}: cop_margin {m} m leaves no sole")
         mt = config.torsion_coefficient
-        # Rows on the local wrench (fx, fy, fz, mx, my, mz), sole frame; bounds come per tick.
-        self._local = np.array(
+        return np.array(
             [
                 [0, 0, -1, 0, 0, 0],  # -fz <= -f_min
                 [0, 0, 1, 0, 0, 0],  # fz <= f_max

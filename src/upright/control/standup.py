@@ -58,6 +58,8 @@ import pinocchio as pin
 from upright.control import dcm
 from upright.control.balance import quintic
 from upright.control.cam import CamOptimizer, CamOptimizerConfig, CamReference, CamReferenceConfig, CamSolution
+from upright.control.cmp import CmpLimitConfig
+from upright.control.contacts import SurfaceContact
 from upright.control.observer import CoMObserver, ObserverConfig
 from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
 from upright.model import ModelTerms, RobotModel
@@ -102,6 +104,13 @@ class StandUpConfig:
             switch. Beyond the paper: with the hands' push still in the VRP, (17) fired with a DCM that the
             feet could not bring back (Talos, wall, CoM 0.25 m: switch at DCM 0.071 m, the CoM stopped 0.10 m
             ahead of the feet centre, beyond the usable CoP edge of 0.07 m, and fell forward).
+        standing_cop_margin: None, or the feet's CoP margin (m) from the moment the robot has settled: the
+            standing robot's feet stay flat with the CoP nearer their edges than the push needs (Talos rocks
+            onto its toes with 1 cm in the push, not when standing), beyond the paper.
+        standing_cmp_limit: None, or the limit of the CoM wrench to what the feet can do
+            (`upright.control.cmp`) that the WBC applies from the moment the robot has settled, beyond the
+            paper. (Applied from the switch on, it narrowed the wall's map: 15 of 24 cells against 16, two of
+            them settling 0.06-0.1 s after the deadline.)
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
     """
@@ -122,6 +131,8 @@ class StandUpConfig:
     max_height_gain: float = 0.02
     min_height_drop: float = 0.06
     switch_vrp_margin: float | None = None
+    standing_cop_margin: float | None = None
+    standing_cmp_limit: CmpLimitConfig | None = None
     cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
     cam_kd: float = 20.0
     cam_kp: float = 100.0
@@ -405,8 +416,21 @@ class StandUp:
             elif t - self._still_since >= self.config.settle_time - 1e-12:
                 self.phase = Phase.STANDING
                 self.events["settled"] = t
+                self._stand_on_feet()
         else:
             self._still_since = None
+
+    def _stand_on_feet(self) -> None:
+        """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin, the CoM wrench
+        limited to what they can do)."""
+        margin = self.config.standing_cop_margin
+        if margin is not None:
+            for sole in self.robot.spec.soles:
+                contact = self.wbc.contacts[sole.name]
+                assert isinstance(contact, SurfaceContact)
+                contact.set_cop_margin(margin)
+        if self.config.standing_cmp_limit is not None:
+            self.wbc.set_cmp_limit(self.config.standing_cmp_limit)
 
     def _push_acceleration(self, t: float) -> float:
         """(11) smoothed by (25)."""

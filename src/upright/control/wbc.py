@@ -45,8 +45,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from upright.control.cmp import CmpLimit, CmpLimitConfig, limit_com_wrench, support_range, usable_corners
 from upright.control.contacts import Contact, PointContact, SurfaceContact
 from upright.control.damped_least_squares import damped_lstsq
+from upright.control.dcm import GRAVITY
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
 from upright.model import ModelTerms, RobotModel
@@ -103,6 +105,10 @@ class WbcConfig:
         torque_limit_fraction: tau_bar as a fraction of the URDF effort limits; the paper uses 75 %.
         release_time: default duration (s) of a contact's release ramp.
         qp: weights of the wrench QP.
+        cmp_limit: None: the desired CoM wrench goes to the QP as it is (the paper). Else, while the feet are the
+            only contacts, it is first limited to what they can do (`upright.control.cmp`: the CoP saturated
+            at the soles' usable range, the moment kept unless the DCM needs the force), beyond the paper.
+            `PassivityWbc.set_cmp_limit` changes it during a run.
     """
 
     com_stiffness: tuple[float, float, float] = (1500.0, 1500.0, 1500.0)
@@ -114,6 +120,7 @@ class WbcConfig:
     torque_limit_fraction: float = 0.75
     release_time: float = 0.2
     qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
+    cmp_limit: CmpLimitConfig | None = None
 
     def __post_init__(self) -> None:
         gains = (*self.com_stiffness, *self.com_damping, *self.base_stiffness, *self.base_damping)
@@ -173,7 +180,9 @@ class WbcResult:
     Attributes:
         tau: joint torques sent (N m).
         torque_ratio: |tau| / URDF effort limit per joint.
-        desired_wrench: w_d = w_c^ff - w_g - w_c^imp (N, N m about the CoM, world).
+        desired_wrench: w_d = w_c^ff - w_g - w_c^imp (N, N m about the CoM, world); the QP was given
+            ``qp.desired``, which differs from it where ``cmp_limit`` acted.
+        cmp_limit: what the limit of `WbcConfig.cmp_limit` did, None when it was not applied this tick.
         impedance_wrench: w_c^imp of (5).
         qp: the wrench QP's solution (status, contact wrenches, realized CoM wrench Ad^T w, timing).
         active_contacts: contacts in the QP this tick.
@@ -195,6 +204,7 @@ class WbcResult:
     free_joints: np.ndarray
     tau_clipped: float
     timing: dict[str, float]
+    cmp_limit: CmpLimit | None = None
 
 
 class PassivityWbc:
@@ -216,6 +226,12 @@ class PassivityWbc:
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._lifting: set[str] = set()  # contacts being released that have left (3)
+        self._sole_names = {sole.name for sole in robot.spec.soles}
+        self._cmp_limit = self.config.cmp_limit
+
+    def set_cmp_limit(self, config: CmpLimitConfig | None) -> None:
+        """Limit the desired CoM wrench to what the feet can do from now on (None: no longer)."""
+        self._cmp_limit = config
 
     def chain(self, contact: str) -> np.ndarray:
         """Joint indices of a contact's chain: between the base and the contact, within its limb (a leg for a
@@ -303,6 +319,7 @@ class PassivityWbc:
             ]
         )
         desired = w_ff_minus_g - w_imp
+        limited = self._limit_on_feet(desired, terms, reference, contacts, kin)
         # Joint impedance on the free joints, and through the null space for point-contact arms.
         tau_imp = self.kf * (terms.q[7:] - reference.joint_positions) + self.df * (
             terms.v[6:] - reference.joint_velocities
@@ -322,7 +339,14 @@ class PassivityWbc:
         mid = time.perf_counter()
         jprime = np.vstack([k.joint_jacobian for k in kin]) if kin else np.zeros((0, n))
         solution = self.qp.solve(
-            contacts, [k.adjoint for k in kin], [k.rotation for k in kin], jprime, desired, tau0, self.tau_limit, t
+            contacts,
+            [k.adjoint for k in kin],
+            [k.rotation for k in kin],
+            jprime,
+            desired if limited is None else limited.wrench,
+            tau0,
+            self.tau_limit,
+            t,
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
             tau = -self.df * terms.v[6:]  # declared fallback without any feasible distribution: damping only
@@ -348,9 +372,27 @@ class PassivityWbc:
             free_joints=free,
             tau_clipped=float(np.max(np.abs(clipped - tau))) if tau.size else 0.0,
             timing=timing,
+            cmp_limit=limited,
         )
         self._last = result
         return result
+
+    def _limit_on_feet(
+        self, desired: np.ndarray, terms: ModelTerms, reference: WbcReference, contacts: list[Contact], kin: list
+    ) -> CmpLimit | None:
+        """``cmp_limit`` applied to ``desired`` when every active contact is a sole not being released; None
+        otherwise (hands or a seat share the load, or the limit is off)."""
+        config = self._cmp_limit
+        if config is None or not contacts or any(c.name not in self._sole_names or c.releasing for c in contacts):
+            return None
+        corners = []
+        for contact, k in zip(contacts, kin, strict=True):
+            assert isinstance(contact, SurfaceContact)
+            corners += usable_corners(contact.sole, contact.cop_margin, k.position, k.rotation)
+        x_range, y_range, ground = support_range(np.array(corners))
+        h = float(terms.com[2] - ground)
+        dcm_ref = reference.com[:2] + reference.com_velocity[:2] * np.sqrt(max(h, 1e-3) / GRAVITY)
+        return limit_com_wrench(desired, terms.com, terms.com_velocity, dcm_ref, (x_range, y_range), ground, config)
 
     def _commanded_motion(
         self, terms: ModelTerms, ref: WbcReference, kin: list, free: np.ndarray

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
+from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import ContactConfig
 from upright.control.standup import StandUp, StandUpConfig
 from upright.control.wbc import PassivityWbc, WbcReference
@@ -81,6 +82,8 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         hand_release_time=st.hand_release_time,
         seat_release_time=st.seat_release_time,
         switch_vrp_margin=s.contact.foot_cop_margin if st.switch_vrp_on_feet else None,
+        standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
+        standing_cmp_limit=CmpLimitConfig(st.cmp_max_offset, st.cmp_dcm_gain) if st.standing_cmp_limit else None,
         use_cam=st.use_cam,
     )
     return StandUp(robot, wbc, q0, config)

@@ -89,12 +89,15 @@ class InitialSection:
 class ContactSection:
     """Contact limits of the controller's QP: normal forces (N); ``foot_cop_margin`` (m) keeps the planned
     centre of pressure that far inside the soles (with 0, Talos rocks onto its toes, tilting its feet by 40
-    degrees, while it pushes itself off the wall)."""
+    degrees, while it pushes itself off the wall). ``standing_cop_margin`` (m) replaces it once the robot has
+    settled on its feet alone (phase standing), where the feet stay flat with the CoP nearer the edges; a
+    negative value keeps ``foot_cop_margin``."""
 
     hand_max_normal_force: float = 1000.0
     hand_min_normal_force: float = 5.0
     foot_min_normal_force: float = 10.0
     foot_cop_margin: float = 0.03
+    standing_cop_margin: float = -1.0
     seat_min_normal_force: float = 10.0
 
 
@@ -102,7 +105,11 @@ class ContactSection:
 class StrategySection:
     """The strategy's parameters (see `upright.control.standup.StandUpConfig`). ``switch_vrp_on_feet``: the
     switch (16)-(17) takes the VRP clamped to the feet's usable CoP range (``contact.foot_cop_margin`` inside
-    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP."""
+    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP. ``standing_cmp_limit``:
+    once the robot has settled, the WBC's desired CoM wrench is limited to what the feet can do (the CoP at
+    the usable edge, the moment kept unless the DCM needs the force, by at most ``cmp_max_offset`` (m) of
+    CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it protects; `upright.control.cmp`), beyond the
+    paper; false gives the QP the desired wrench as it is."""
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
@@ -112,6 +119,9 @@ class StrategySection:
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     switch_vrp_on_feet: bool = False
+    standing_cmp_limit: bool = False
+    cmp_max_offset: float = 0.2
+    cmp_dcm_gain: float = 1.0
     use_cam: bool = True
 
 
@@ -202,6 +212,7 @@ class Scenario:
             ("contact.hand_min_normal_force", c.hand_min_normal_force, 0.0, c.hand_max_normal_force, False, False),
             ("contact.foot_min_normal_force", c.foot_min_normal_force, 0.0, 1000.0, False, False),
             ("contact.foot_cop_margin", c.foot_cop_margin, 0.0, 0.06, False, True),
+            ("contact.standing_cop_margin", c.standing_cop_margin, -1.0, 0.06, False, True),
             ("contact.seat_min_normal_force", c.seat_min_normal_force, 0.0, 1000.0, False, False),
             ("strategy.push_start", st.push_start, 0.0, 10.0, False, False),
             ("strategy.push_acceleration", st.push_acceleration, 0.0, 20.0, True, False),
@@ -210,6 +221,8 @@ class Scenario:
             ("strategy.elbow_threshold_deg", st.elbow_threshold_deg, 0.0, 180.0, False, True),
             ("strategy.hand_release_time", st.hand_release_time, 0.0, 1.0, False, False),
             ("strategy.seat_release_time", st.seat_release_time, 0.0, 1.0, False, False),
+            ("strategy.cmp_max_offset", st.cmp_max_offset, 0.0, 1.0, False, False),
+            ("strategy.cmp_dcm_gain", st.cmp_dcm_gain, 0.0, 10.0, False, False),
             ("disturbance.push_duration", d.push_duration, 0.0, 10.0, False, False),
             ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
             *((f"disturbance.push_force[{k}]", f, -MAX_PUSH_FORCE, MAX_PUSH_FORCE, False, False)

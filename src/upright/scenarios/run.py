@@ -87,7 +87,10 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "vrp_ref": np.array([tk.vrp_reference for tk in ticks]),
         "dcm_cutoff_x": np.array([tk.dcm_cutoff_x for tk in ticks]),
         "com_wrench_cmd": np.array([tk.wbc.desired_wrench for tk in ticks]),
+        "com_wrench_limited": np.array([tk.wbc.qp.desired for tk in ticks]),
         "com_wrench": np.array([tk.wbc.qp.com_wrench for tk in ticks]),
+        "cop_needed": np.array([tk.wbc.cmp_limit.cop_needed if tk.wbc.cmp_limit else (np.nan, np.nan) for tk in ticks]),
+        "cmp_offset": np.array([tk.wbc.cmp_limit.cmp_offset if tk.wbc.cmp_limit else (0.0, 0.0) for tk in ticks]),
         "cam": cam,
         "cam_ref": np.array([tk.cam_ref for tk in ticks]),
         "cam_optimized": np.array([tk.cam.cam if tk.cam is not None else np.zeros(3) for tk in ticks]),
@@ -124,6 +127,8 @@ def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: 
         ev["settled"],
     )
     standing_height = float(robot.com(robot.standing_configuration())[2])
+    d = built.scenario.disturbance
+    push = (d.push_time, d.push_time + d.push_duration) if d.push_duration > 0.0 and any(d.push_force) else None
     return evaluate(
         t=run.t,
         q=run.q,
@@ -143,6 +148,7 @@ def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: 
         qp_failures=sum(tk.wbc.qp.status is not QpStatus.OPTIMAL for tk in controller.ticks),
         wall_time=wall_time,
         diverged=run.error,
+        push=push,
     )
 
 

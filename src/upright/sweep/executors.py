@@ -31,9 +31,7 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_on_pool(
-    scenario: str, data: dict[str, Any], trials: Sequence[Trial], workers: int
-) -> Iterator[dict[str, Any]]:
+def run_on_pool(scenario: str, data: dict[str, Any], trials: Sequence[Trial], workers: int) -> Iterator[dict[str, Any]]:
     """Run ``trials`` on ``workers`` fresh processes (spawned, one trial each at a time); yield rows as they
     finish. Closing the iterator early (Ctrl-C) cancels the trials not started."""
     os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers before they import numpy

@@ -1,0 +1,152 @@
+"""The CoM wrench kept within what the feet can do: the CoP saturated at the support polygon, the rest taken by
+a bounded CMP-CoP offset (angular momentum, the hip strategy) and only then by the force. Beyond the paper.
+
+A desired CoM wrench ``(f, tau)`` (world, moment about the CoM ``c``) on feet whose soles lie in the plane
+``z = p_z`` puts the centre of pressure at (h = c_z - p_z)
+
+    p_x = r_x - tau_y / f_z,   p_y = r_y + tau_x / f_z,   with the CMP  r = c_xy - h f_xy / f_z
+
+(the point where the force line through the CoM meets the ground). When p lies outside the feet's usable CoP
+range, no contact wrench realizes the desired one; the wrench QP (6) then finds the least-squares compromise
+of its weights, and with the moment weighted above the force (as the paper does) that compromise gives up the
+force: a robot pushed beyond the usable edge gets almost none of the restoring force its CoM impedance asks
+for, and its DCM walks out over the toes (measured on Talos after a 20 N s shove, ``notes/edge-of-support``).
+
+`limit_com_wrench` makes the priorities explicit instead. Per horizontal axis, with the moment written as
+``mu = (tau_y, -tau_x)`` so that ``p = r - mu / f_z`` on both axes, and the CoP ``p_d`` of the desired wrench
+beyond the usable range:
+
+1. the CoP goes to the nearest edge ``p_e`` (the whole usable range is used);
+2. the desired moment is kept, and the force reduced to the CMP ``r_keep = p_e + mu_d / f_z``, *unless* that
+   CMP lets the DCM ``xi`` diverge: the CMP must lie at least at ``r_need = xi + kappa (xi - xi_ref)``
+   outward, the CMP that makes the DCM converge, ``xi' = -omega kappa (xi - xi_ref)`` (II-D). Then the CMP
+   goes to ``r_need`` (no further than the desired CMP), and the moment takes the difference, an
+   angular-momentum rate of ``f_z (r - r_keep)`` (the hip strategy: the trunk gives way);
+3. that deviation of the moment is bounded by ``max_offset f_z``, so that the trunk's excursion stays bounded.
+
+So the paper's priority (the moment above the force) holds wherever the DCM can still be brought back by the
+CoP, and the force wins only as far as the DCM needs it. ``omega = sqrt(g / h)``.
+
+The result has its CoP inside the range, so the QP reproduces it (the friction and torque rows permitting).
+The range is the axis-aligned box of the soles' corners, each sole shrunk by its CoP margin: the support
+polygon of two feet side by side (it over-approximates the polygon's corners when one foot is ahead of the
+other; the QP's per-foot CoP rows still hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from upright.control.dcm import GRAVITY
+from upright.errors import UprightError
+from upright.robots.spec import SoleSpec
+
+
+class CmpLimitError(UprightError):
+    """Impossible limits for the CoM wrench."""
+
+
+@dataclass(frozen=True)
+class CmpLimitConfig:
+    """Attributes:
+    max_offset: largest deviation of the moment from the desired one, as a CMP-CoP offset (m) per axis.
+    dcm_gain: kappa, the DCM convergence the force must keep: xi' = -omega kappa (xi - xi_ref).
+    min_normal_force: below this total normal force (N) the wrench is left as it is (no CoP is defined).
+    """
+
+    max_offset: float = 0.1
+    dcm_gain: float = 0.5
+    min_normal_force: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.max_offset < 0.0 or self.dcm_gain < 0.0 or self.min_normal_force <= 0.0:
+            raise CmpLimitError("max_offset and dcm_gain must be >= 0, min_normal_force > 0")
+
+
+@dataclass(frozen=True)
+class CmpLimit:
+    """What `limit_com_wrench` did at one tick (world frame, m).
+
+    Attributes:
+        wrench: the limited CoM wrench (N, N m about the CoM).
+        cop_needed: the CoP (x, y) the desired wrench needs.
+        cop: the CoP of the limited wrench, inside the usable range.
+        cmp_offset: the moment's deviation as a CMP shift (m, per axis): ``(r - r_keep)``, 0 where the
+            desired moment was kept.
+        dcm: the DCM (x, y) the limit saw.
+    """
+
+    wrench: np.ndarray
+    cop_needed: np.ndarray
+    cop: np.ndarray
+    cmp_offset: np.ndarray
+    dcm: np.ndarray
+
+    @property
+    def active(self) -> bool:
+        return bool(np.any(self.cop_needed != self.cop))
+
+
+def usable_corners(sole: SoleSpec, margin: float, position: np.ndarray, rotation: np.ndarray) -> list[np.ndarray]:
+    """The four corners (world, m) of a sole rectangle shrunk by ``margin``, its frame at ``position`` with
+    ``rotation``."""
+    (x0, x1), (y0, y1) = sole.x_range, sole.y_range
+    xs, ys = (x0 + margin, x1 - margin), (y0 + margin, y1 - margin)
+    return [position + rotation @ np.array([x, y, 0.0]) for x in xs for y in ys]
+
+
+def support_range(corners: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """((x_lo, x_hi), (y_lo, y_hi), ground z): the axis-aligned box of the usable soles' corners (k x 3,
+    world, each sole's already moved inward by its CoP margin) and their mean height."""
+    lo, hi = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
+    return (float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), float(corners[:, 2].mean())
+
+
+def limit_com_wrench(
+    wrench: np.ndarray,
+    com: np.ndarray,
+    com_velocity: np.ndarray,
+    dcm_ref: np.ndarray,
+    ranges: tuple[tuple[float, float], tuple[float, float]],
+    ground_z: float,
+    config: CmpLimitConfig,
+) -> CmpLimit:
+    """The wrench of the module docstring, from a desired CoM wrench ``(f, tau)`` (6, world), the CoM and its
+    velocity (world) and the reference DCM ``xi_ref`` (x, y)."""
+    f, tau = wrench[:3], wrench[3:]
+    fz, h = float(f[2]), float(com[2] - ground_z)
+    omega = float(np.sqrt(GRAVITY / h)) if h > 0.0 else 0.0
+    xi = com[:2] + com_velocity[:2] / omega if omega > 0.0 else com[:2].copy()
+    if fz < config.min_normal_force or h <= 0.0:
+        nan = np.full(2, np.nan)
+        return CmpLimit(wrench.copy(), nan, nan, np.zeros(2), xi)
+    mu = np.array([tau[1], -tau[0]])
+    r_d = com[:2] - h * f[:2] / fz
+    needed = r_d - mu / fz
+    (x0, x1), (y0, y1) = ranges
+    if x0 <= needed[0] <= x1 and y0 <= needed[1] <= y1:
+        return CmpLimit(wrench.copy(), needed, needed.copy(), np.zeros(2), xi)
+    cop = needed.copy()
+    r = r_d.copy()
+    offset = np.zeros(2)
+    for a, (lo, hi) in enumerate(ranges):
+        if lo <= needed[a] <= hi:
+            continue
+        cop[a] = min(max(needed[a], lo), hi)
+        side = 1.0 if needed[a] > hi else -1.0  # outward
+        r_keep = cop[a] + mu[a] / fz
+        # Outward coordinates u = side * x: the CMP must reach the DCM's convergence target, or the edge when
+        # that lies beyond it, or, with the DCM beyond the edge, the DCM itself (held there, as (20) asks).
+        u_xi, u_edge = side * xi[a], side * cop[a]
+        u_need = min(u_xi + config.dcm_gain * (u_xi - side * dcm_ref[a]), max(u_edge, u_xi))
+        u_a = max(side * r_keep, min(u_need, side * r_d[a]))
+        r_a = side * u_a
+        offset[a] = float(np.clip(r_a - r_keep, -config.max_offset, config.max_offset))
+        r[a] = r_keep + offset[a]
+    out = wrench.copy()
+    out[:2] = (com[:2] - r) * fz / h
+    mu_out = (r - cop) * fz
+    out[4], out[3] = mu_out[0], -mu_out[1]
+    return CmpLimit(out, needed, cop, offset, xi)

@@ -1,0 +1,136 @@
+"""The CoM wrench limited to the feet (control/cmp.py): its CoP lies where it says, on the usable range, by a
+single ground force; the priorities between moment and force; the wrench QP then reproduces it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from upright.control.balance import foot_contacts
+from upright.control.cmp import CmpLimitConfig, CmpLimitError, limit_com_wrench, support_range
+from upright.control.contacts import ContactConfig
+from upright.control.wrench_qp import WrenchDistribution
+from upright.model import RobotModel
+
+RANGES = ((-0.08, 0.07), (-0.12, 0.12))
+COM = np.array([0.01, 0.0, 0.9])
+G = 9.81
+
+
+def _ground_force_moment(wrench: np.ndarray, com: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
+    """Horizontal moment about the CoM left over when the wrench's force acts at ``point_xy`` on the ground
+    (z = 0): zero when that point is the wrench's CoP."""
+    arm = np.array([point_xy[0], point_xy[1], 0.0]) - com
+    return (wrench[3:] - np.cross(arm, wrench[:3]))[:2]
+
+
+def _wrench(fx: float, my: float, fy: float = 0.0, mx: float = 0.0) -> np.ndarray:
+    return np.array([fx, fy, 880.0, mx, my, 0.3])
+
+
+def test_a_wrench_the_feet_can_make_is_left_as_it_is() -> None:
+    w = _wrench(-20.0, -5.0)
+    out = limit_com_wrench(w, COM, np.zeros(3), np.zeros(2), RANGES, 0.0, CmpLimitConfig())
+    assert not out.active
+    np.testing.assert_array_equal(out.wrench, w)
+    assert np.allclose(_ground_force_moment(w, COM, out.cop_needed), 0.0, atol=1e-9)  # the CoP it reports
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_limited_wrench_is_one_ground_force_at_a_cop_on_the_usable_range(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    config = CmpLimitConfig(max_offset=rng.uniform(0.0, 0.3), dcm_gain=rng.uniform(0.0, 2.0))
+    for _ in range(50):
+        w = _wrench(*rng.normal(0.0, [150.0, 60.0, 80.0, 40.0]))
+        com = COM + np.array([*rng.normal(0.0, 0.04, 2), 0.0])
+        vel = np.array([*rng.normal(0.0, 0.3, 2), 0.0])
+        out = limit_com_wrench(w, com, vel, np.zeros(2), RANGES, 0.0, config)
+        (x0, x1), (y0, y1) = RANGES
+        assert x0 - 1e-12 <= out.cop[0] <= x1 + 1e-12 and y0 - 1e-12 <= out.cop[1] <= y1 + 1e-12
+        assert np.allclose(_ground_force_moment(out.wrench, com, out.cop), 0.0, atol=1e-9)
+        assert out.wrench[2] == w[2] and out.wrench[5] == w[5]  # normal force and yaw moment untouched
+        assert np.all(np.abs(out.cmp_offset) <= config.max_offset + 1e-12)
+
+
+def test_with_the_dcm_inside_the_moment_is_kept_and_the_force_gives_way() -> None:
+    """A DCM well inside the range: holding the CoP at the edge with the desired moment keeps the DCM
+    converging, so the moment stays as desired and only the force is cut."""
+    w = _wrench(-200.0, -20.0)  # needs a CoP ahead of the toes
+    out = limit_com_wrench(w, COM, np.zeros(3), np.zeros(2), RANGES, 0.0, CmpLimitConfig(dcm_gain=0.0))
+    assert out.active and out.cop[0] == RANGES[0][1]
+    assert out.wrench[4] == pytest.approx(w[4]) and out.cmp_offset[0] == 0.0
+    assert -200.0 < out.wrench[0] < 0.0
+
+
+def test_with_the_dcm_beyond_the_edge_the_moment_gives_way_to_hold_it() -> None:
+    """DCM 2 cm beyond the usable front edge: the CMP goes to the DCM (the angular momentum holds it, as (20)
+    asks), the moment deviating by f_z times the CMP-CoP offset."""
+    vel = np.array([(0.09 - COM[0]) * np.sqrt(G / COM[2]), 0.0, 0.0])  # DCM at x = 0.09
+    w = _wrench(-300.0, -30.0)
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0, dcm_gain=1.0))
+    assert out.dcm[0] == pytest.approx(0.09)
+    r = COM[0] - COM[2] * out.wrench[0] / out.wrench[2]
+    assert r == pytest.approx(0.09)  # the CMP holds the DCM where it is
+    assert out.wrench[4] == pytest.approx(out.wrench[2] * (r - RANGES[0][1]))  # tau_y = f_z (r - p)
+    assert out.wrench[4] > 0.0 > w[4]
+
+
+def test_the_moment_deviation_is_bounded_by_max_offset() -> None:
+    vel = np.array([(0.2 - COM[0]) * np.sqrt(G / COM[2]), 0.0, 0.0])  # DCM far out
+    w = _wrench(-400.0, -50.0)
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=0.02))
+    assert out.cmp_offset[0] == pytest.approx(0.02)
+    assert out.wrench[4] - w[4] == pytest.approx(0.02 * w[2])
+
+
+def test_sideways_the_same_rules_hold_with_the_roll_moment() -> None:
+    vel = np.array([0.0, (-0.15 - COM[1]) * np.sqrt(G / COM[2]), 0.0])  # DCM 3 cm beyond the right edge
+    w = _wrench(0.0, 0.0, fy=300.0, mx=10.0)
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0))
+    assert out.cop[1] == RANGES[1][0]
+    r_y = COM[1] - COM[2] * out.wrench[1] / out.wrench[2]
+    assert r_y == pytest.approx(-0.15)
+    assert np.allclose(_ground_force_moment(out.wrench, COM, out.cop), 0.0, atol=1e-9)
+
+
+def test_limits_are_checked() -> None:
+    with pytest.raises(CmpLimitError):
+        CmpLimitConfig(max_offset=-0.1)
+
+
+def test_the_qp_reproduces_the_limited_wrench_but_not_the_desired_one(talos: RobotModel) -> None:
+    """Talos standing: a desired wrench whose CoP lies 5 cm beyond the toes is not what the QP delivers; the
+    limited one is, to the regularization's precision, with every contact row holding."""
+    q = talos.standing_configuration()
+    terms = talos.update(q, np.zeros(talos.nv))
+    contacts = foot_contacts(talos, ContactConfig(friction=0.8, cop_margin=0.01))
+    kin = [terms.contacts[c.name] for c in contacts]
+    corners = []
+    for c, k in zip(contacts, kin, strict=True):
+        (x0, x1), (y0, y1) = c.sole.x_range, c.sole.y_range
+        corners += [
+            k.position + k.rotation @ np.array([x, y, 0.0])
+            for x in (x0 + 0.01, x1 - 0.01)
+            for y in (y0 + 0.01, y1 - 0.01)
+        ]
+    x_range, y_range, ground = support_range(np.array(corners))
+    weight = talos.mass * G
+    desired = np.array([-150.0, 0.0, weight, 0.0, -40.0, 0.0])
+    out = limit_com_wrench(desired, terms.com, np.zeros(3), np.zeros(2), (x_range, y_range), ground, CmpLimitConfig())
+    assert out.active
+    qp = WrenchDistribution()
+    jprime = np.vstack([k.joint_jacobian for k in kin])
+    solve = lambda w: qp.solve(  # noqa: E731
+        contacts,
+        [k.adjoint for k in kin],
+        [k.rotation for k in kin],
+        jprime,
+        w,
+        np.zeros(talos.n_joints),
+        10 * talos.effort_limit,
+        0.0,
+    )
+    raw, limited = solve(desired), solve(out.wrench)
+    assert np.abs(raw.com_wrench - desired).max() > 20.0
+    assert np.abs(limited.com_wrench - out.wrench).max() < 0.5
+    assert limited.max_violation <= 1e-6

@@ -1,0 +1,79 @@
+"""Push recovery without a step (issue 13): the standing balance (the CoM wrench limited to what the feet can
+do, `control/cmp.py`, with the feet's standing CoP margin) keeps Talos up after shoves on the torso, feet
+flat; the paper's QP alone does not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from upright.control.balance import BalanceController, foot_contacts
+from upright.control.cmp import CmpLimitConfig
+from upright.control.contacts import ContactConfig
+from upright.control.wbc import PassivityWbc, WbcReference
+from upright.model import RobotModel
+from upright.run import simulate
+from upright.scenarios import load_scenario
+from upright.scenarios.build import build
+from upright.scenarios.run import record
+from upright.sim.scene import scene_config
+from upright.sim.simulator import Push, Simulator
+
+pytestmark = pytest.mark.slow
+
+IMPULSE, DURATION = 20.0, 0.1  # N s over s: a 0.22 m/s shove of the 90 kg robot
+
+
+def _shove(angle_deg: float, impulse: float = IMPULSE) -> tuple[float, float, float]:
+    f = impulse / DURATION
+    return (f * math.cos(math.radians(angle_deg)), f * math.sin(math.radians(angle_deg)), 0.0)
+
+
+@pytest.mark.parametrize("angle", range(0, 360, 45))
+def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotModel, angle: int) -> None:
+    push = Push(force=_shove(angle), start=0.3, duration=DURATION, body=talos.spec.torso_link)
+    sim = Simulator(talos, scene_config("floor"), pushes=(push,))
+    q0 = talos.standing_configuration()
+    sim.reset(q0)
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, ContactConfig(friction=0.8, cop_margin=0.01)):
+        wbc.add_contact(c)
+    wbc.set_cmp_limit(CmpLimitConfig())
+    com0 = talos.com(q0)
+    controller = BalanceController(wbc, lambda t: WbcReference.hold(com0, np.eye(3), q0[7:]))
+    log = simulate(sim, talos, controller, 2.3)
+    feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
+    assert {b for row in log.contact_bodies for b in row.split(",") if b} == feet  # no fall, nothing else touched
+    moved = np.linalg.norm(log.com[:, :2] - com0[:2], axis=1)
+    assert moved.max() > 0.02  # the shove did move it
+    assert moved[log.t >= 2.2].max() < 0.02  # and it came back
+    limited = [h for h in controller.history if np.any(h.desired_wrench != h.com_wrench)]
+    assert limited  # the limit acted
+    sole_z = [talos.frame_placement(q, s.name).translation for q in log.q[::50] for s in talos.spec.soles]
+    assert np.ptp(np.array(sole_z)[:, 2]) < 0.003  # feet flat: no heel or toe lifted
+
+
+def _wall_shoved(standing_balance: bool):
+    overrides = [
+        f"disturbance.push_force={list(_shove(0.0))}",
+        "disturbance.push_time=2.6",  # after settling (2.21 s)
+        f"disturbance.push_duration={DURATION}",
+        "run.duration=4.6",
+    ]
+    if not standing_balance:  # the paper's wrench QP as printed
+        overrides += ["strategy.standing_cmp_limit=false", "contact.standing_cop_margin=-1"]
+    return record(build(load_scenario("wall", overrides)))
+
+
+def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_limit_it_is_not() -> None:
+    """The failure the issue measured: standing after the wall run, a forward shove took the DCM past the usable
+    toe edge while the QP delivered almost none of the backward force asked; it fell into the wall."""
+    log, metrics = _wall_shoved(True)
+    assert metrics.success, metrics.failure_reason
+    after = log["t"] >= 2.6
+    assert log["foot_tilt_deg"][after].max() < 1.0
+    assert np.abs(log["dcm"][after, 0]).max() > 0.05  # pushed near the edge (the usable toe: 0.09 m)
+    _, paper = _wall_shoved(False)
+    assert paper.fall
