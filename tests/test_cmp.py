@@ -62,17 +62,31 @@ def test_with_the_dcm_inside_the_moment_is_kept_and_the_force_gives_way() -> Non
     assert -200.0 < out.wrench[0] < 0.0
 
 
-def test_with_the_dcm_beyond_the_edge_the_moment_gives_way_to_hold_it() -> None:
-    """DCM 2 cm beyond the usable front edge: the CMP goes to the DCM (the angular momentum holds it, as (20)
-    asks), the moment deviating by f_z times the CMP-CoP offset."""
+def test_with_the_dcm_beyond_the_edge_the_moment_gives_way_to_bring_it_back() -> None:
+    """DCM 2 cm beyond the usable front edge: the CMP goes to xi + kappa (xi - edge), which brings the DCM
+    back to the edge at the rate omega kappa (the angular momentum of (20), (1 + kappa) times), and the moment
+    deviates by f_z times the CMP-CoP offset."""
     vel = np.array([(0.09 - COM[0]) * np.sqrt(G / COM[2]), 0.0, 0.0])  # DCM at x = 0.09
     w = _wrench(-300.0, -30.0)
-    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0, dcm_gain=1.0))
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0, dcm_gain=0.5))
     assert out.dcm[0] == pytest.approx(0.09)
     r = COM[0] - COM[2] * out.wrench[0] / out.wrench[2]
-    assert r == pytest.approx(0.09)  # the CMP holds the DCM where it is
+    assert r == pytest.approx(0.09 + 0.5 * (0.09 - RANGES[0][1]))
+    omega = np.sqrt(G / COM[2])
+    xi_rate = omega * (out.dcm[0] - r)  # xi' = omega (xi - r), the DCM dynamics with this CMP
+    assert xi_rate == pytest.approx(-omega * 0.5 * (0.09 - RANGES[0][1]))
     assert out.wrench[4] == pytest.approx(out.wrench[2] * (r - RANGES[0][1]))  # tau_y = f_z (r - p)
     assert out.wrench[4] > 0.0 > w[4]
+
+
+def test_with_the_dcm_inside_the_cmp_goes_no_further_than_the_edge() -> None:
+    """DCM 1 cm inside the edge, desired moment pulling the CoP ahead: the CoP at the edge with no moment
+    (CMP = CoP) already brings the DCM back; the moment gives way only that far."""
+    vel = np.array([(0.06 - COM[0]) * np.sqrt(G / COM[2]), 0.0, 0.0])
+    w = _wrench(-300.0, -60.0)
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0, dcm_gain=1.0))
+    r = COM[0] - COM[2] * out.wrench[0] / out.wrench[2]
+    assert r == pytest.approx(RANGES[0][1]) and out.wrench[4] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_the_moment_deviation_is_bounded_by_max_offset() -> None:
@@ -86,10 +100,10 @@ def test_the_moment_deviation_is_bounded_by_max_offset() -> None:
 def test_sideways_the_same_rules_hold_with_the_roll_moment() -> None:
     vel = np.array([0.0, (-0.15 - COM[1]) * np.sqrt(G / COM[2]), 0.0])  # DCM 3 cm beyond the right edge
     w = _wrench(0.0, 0.0, fy=300.0, mx=10.0)
-    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0))
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0, dcm_gain=1.0))
     assert out.cop[1] == RANGES[1][0]
     r_y = COM[1] - COM[2] * out.wrench[1] / out.wrench[2]
-    assert r_y == pytest.approx(-0.15)
+    assert r_y == pytest.approx(-0.15 - 1.0 * 0.03)
     assert np.allclose(_ground_force_moment(out.wrench, COM, out.cop), 0.0, atol=1e-9)
 
 

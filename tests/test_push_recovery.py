@@ -63,7 +63,7 @@ def _wall_shoved(standing_balance: bool):
         "run.duration=4.6",
     ]
     if not standing_balance:  # the paper's wrench QP as printed
-        overrides += ["strategy.standing_cmp_limit=false", "contact.standing_cop_margin=-1"]
+        overrides += ["strategy.cmp_limit='off'", "contact.standing_cop_margin=-1"]
     return record(build(load_scenario("wall", overrides)))
 
 

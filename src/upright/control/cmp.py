@@ -18,10 +18,13 @@ beyond the usable range:
 
 1. the CoP goes to the nearest edge ``p_e`` (the whole usable range is used);
 2. the desired moment is kept, and the force reduced to the CMP ``r_keep = p_e + mu_d / f_z``, *unless* that
-   CMP lets the DCM ``xi`` diverge: the CMP must lie at least at ``r_need = xi + kappa (xi - xi_ref)``
-   outward, the CMP that makes the DCM converge, ``xi' = -omega kappa (xi - xi_ref)`` (II-D). Then the CMP
-   goes to ``r_need`` (no further than the desired CMP), and the moment takes the difference, an
-   angular-momentum rate of ``f_z (r - r_keep)`` (the hip strategy: the trunk gives way);
+   CMP lets the DCM ``xi`` diverge. The CMP must lie at least at ``r_need`` outward: the CMP that makes the
+   DCM converge, ``xi + kappa (xi - xi_ref)`` (``xi' = -omega kappa (xi - xi_ref)``, II-D), but no further
+   than the edge while the DCM is inside it; with the DCM beyond the edge, ``xi + kappa (xi - p_e)``, which
+   brings it back to the edge (``xi' = -omega kappa (xi - p_e)``; the CAM reference (20) asks for the
+   angular momentum ``f_z (xi - p_e)``, this for ``(1 + kappa)`` times it). Then the CMP goes to ``r_need``
+   (no further than the desired CMP), and the moment takes the difference, an angular-momentum rate of
+   ``f_z (r - r_keep)`` (the hip strategy: the trunk gives way);
 3. that deviation of the moment is bounded by ``max_offset f_z``, so that the trunk's excursion stays bounded.
 
 So the paper's priority (the moment above the force) holds wherever the DCM can still be brought back by the
@@ -56,8 +59,8 @@ class CmpLimitConfig:
     min_normal_force: below this total normal force (N) the wrench is left as it is (no CoP is defined).
     """
 
-    max_offset: float = 0.1
-    dcm_gain: float = 0.5
+    max_offset: float = 0.2
+    dcm_gain: float = 1.0
     min_normal_force: float = 50.0
 
     def __post_init__(self) -> None:
@@ -138,9 +141,11 @@ def limit_com_wrench(
         side = 1.0 if needed[a] > hi else -1.0  # outward
         r_keep = cop[a] + mu[a] / fz
         # Outward coordinates u = side * x: the CMP must reach the DCM's convergence target, or the edge when
-        # that lies beyond it, or, with the DCM beyond the edge, the DCM itself (held there, as (20) asks).
+        # that lies beyond it; with the DCM beyond the edge, the CMP that brings it back to the edge at the
+        # same rate (the angular momentum of (20), with the gain (1 + kappa) instead of 1).
         u_xi, u_edge = side * xi[a], side * cop[a]
-        u_need = min(u_xi + config.dcm_gain * (u_xi - side * dcm_ref[a]), max(u_edge, u_xi))
+        k = config.dcm_gain
+        u_need = min(u_xi + k * (u_xi - side * dcm_ref[a]), max(u_edge, u_xi + k * (u_xi - u_edge)))
         u_a = max(side * r_keep, min(u_need, side * r_d[a]))
         r_a = side * u_a
         offset[a] = float(np.clip(r_a - r_keep, -config.max_offset, config.max_offset))

@@ -107,10 +107,9 @@ class StandUpConfig:
         standing_cop_margin: None, or the feet's CoP margin (m) from the moment the robot has settled: the
             standing robot's feet stay flat with the CoP nearer their edges than the push needs (Talos rocks
             onto its toes with 1 cm in the push, not when standing), beyond the paper.
-        standing_cmp_limit: None, or the limit of the CoM wrench to what the feet can do
-            (`upright.control.cmp`) that the WBC applies from the moment the robot has settled, beyond the
-            paper. (Applied from the switch on, it narrowed the wall's map: 15 of 24 cells against 16, two of
-            them settling 0.06-0.1 s after the deadline.)
+        cmp_limit: None, or the limit of the CoM wrench to what the feet can do (`upright.control.cmp`) that
+            the WBC applies from phase ``cmp_limit_from`` on (RISING: from the switch; STANDING: once settled),
+            beyond the paper.
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
     """
@@ -132,7 +131,8 @@ class StandUpConfig:
     min_height_drop: float = 0.06
     switch_vrp_margin: float | None = None
     standing_cop_margin: float | None = None
-    standing_cmp_limit: CmpLimitConfig | None = None
+    cmp_limit: CmpLimitConfig | None = None
+    cmp_limit_from: Phase = Phase.STANDING
     cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
     cam_kd: float = 20.0
     cam_kp: float = 100.0
@@ -384,6 +384,8 @@ class StandUp:
 
     def _start_rising(self, t: float, xi: np.ndarray, v: np.ndarray, terms: ModelTerms) -> None:
         self.phase = Phase.RISING
+        if self.config.cmp_limit_from is Phase.RISING:
+            self.wbc.set_cmp_limit(self.config.cmp_limit)
         self.events["switch"] = t
         self._switch_time = t
         z_f = dcm.final_height(float(xi[2]), float(v[2]), self.alpha)  # (18)
@@ -421,16 +423,16 @@ class StandUp:
             self._still_since = None
 
     def _stand_on_feet(self) -> None:
-        """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin, the CoM wrench
-        limited to what they can do)."""
+        """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin; the CoM wrench
+        limited to what they can do, unless that began at the switch)."""
         margin = self.config.standing_cop_margin
         if margin is not None:
             for sole in self.robot.spec.soles:
                 contact = self.wbc.contacts[sole.name]
                 assert isinstance(contact, SurfaceContact)
                 contact.set_cop_margin(margin)
-        if self.config.standing_cmp_limit is not None:
-            self.wbc.set_cmp_limit(self.config.standing_cmp_limit)
+        if self.config.cmp_limit_from is Phase.STANDING:
+            self.wbc.set_cmp_limit(self.config.cmp_limit)
 
     def _push_acceleration(self, t: float) -> float:
         """(11) smoothed by (25)."""

@@ -10,7 +10,7 @@ import numpy as np
 from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
 from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import ContactConfig
-from upright.control.standup import StandUp, StandUpConfig
+from upright.control.standup import Phase, StandUp, StandUpConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.control.wrench_qp import QpStatus
 from upright.errors import SceneError
@@ -83,7 +83,8 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         seat_release_time=st.seat_release_time,
         switch_vrp_margin=s.contact.foot_cop_margin if st.switch_vrp_on_feet else None,
         standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
-        standing_cmp_limit=CmpLimitConfig(st.cmp_max_offset, st.cmp_dcm_gain) if st.standing_cmp_limit else None,
+        cmp_limit=None if st.cmp_limit == "off" else CmpLimitConfig(st.cmp_max_offset, st.cmp_dcm_gain),
+        cmp_limit_from=Phase.RISING if st.cmp_limit == "rising" else Phase.STANDING,
         use_cam=st.use_cam,
     )
     return StandUp(robot, wbc, q0, config)

@@ -19,9 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from upright.control.cmp import CmpLimitConfig
 from upright.errors import UprightError
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+CMP_LIMIT_FROM = ("off", "rising", "standing")  # strategy.cmp_limit
 SCENE_KINDS = ("wall", "chair", "floor")
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
 HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
@@ -105,11 +107,11 @@ class ContactSection:
 class StrategySection:
     """The strategy's parameters (see `upright.control.standup.StandUpConfig`). ``switch_vrp_on_feet``: the
     switch (16)-(17) takes the VRP clamped to the feet's usable CoP range (``contact.foot_cop_margin`` inside
-    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP. ``standing_cmp_limit``:
-    once the robot has settled, the WBC's desired CoM wrench is limited to what the feet can do (the CoP at
-    the usable edge, the moment kept unless the DCM needs the force, by at most ``cmp_max_offset`` (m) of
-    CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it protects; `upright.control.cmp`), beyond the
-    paper; false gives the QP the desired wrench as it is."""
+    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP. ``cmp_limit``: from
+    the switch on (``"rising"``) or once the robot has settled (``"standing"``), the WBC's desired CoM wrench
+    is limited to what the feet can do (the CoP at the usable edge, the moment kept unless the DCM needs the
+    force, by at most ``cmp_max_offset`` (m) of CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it
+    protects; `upright.control.cmp`), beyond the paper; ``"off"`` gives the QP the desired wrench as it is."""
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
@@ -119,9 +121,9 @@ class StrategySection:
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     switch_vrp_on_feet: bool = False
-    standing_cmp_limit: bool = False
-    cmp_max_offset: float = 0.2
-    cmp_dcm_gain: float = 1.0
+    cmp_limit: str = "off"
+    cmp_max_offset: float = CmpLimitConfig.max_offset
+    cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
     use_cam: bool = True
 
 
@@ -241,6 +243,10 @@ class Scenario:
             if below or above:
                 interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
                 raise ScenarioError(f"{self.name}: {key} must be in {interval}, got {value:g}")
+        if st.cmp_limit not in CMP_LIMIT_FROM:
+            raise ScenarioError(
+                f"{self.name}: strategy.cmp_limit must be one of {', '.join(CMP_LIMIT_FROM)}, got {st.cmp_limit!r}"
+            )
         if sc.kind not in SCENE_KINDS:
             raise ScenarioError(f"{self.name}: scene.kind must be one of {', '.join(SCENE_KINDS)}, got {sc.kind!r}")
         for f in dataclasses.fields(self.figures):
