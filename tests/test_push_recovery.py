@@ -5,7 +5,9 @@ flat; the paper's QP alone does not."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -17,7 +19,7 @@ from upright.model import RobotModel
 from upright.run import simulate
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
-from upright.scenarios.run import record
+from upright.scenarios.run import record, run_scenario
 from upright.sim.scene import scene_config
 from upright.sim.simulator import Push, Simulator
 
@@ -55,7 +57,7 @@ def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotMo
     assert np.ptp(np.array(sole_z)[:, 2]) < 0.003  # feet flat: no heel or toe lifted
 
 
-def _wall_shoved(standing_balance: bool):
+def _wall_shoved(standing_balance: bool) -> list[str]:
     overrides = [
         f"disturbance.push_force={list(_shove(0.0))}",
         "disturbance.push_time=2.6",  # after settling (2.21 s)
@@ -64,16 +66,20 @@ def _wall_shoved(standing_balance: bool):
     ]
     if not standing_balance:  # the paper's wrench QP as printed
         overrides += ["strategy.cmp_limit='off'", "contact.standing_cop_margin=-1"]
-    return record(build(load_scenario("wall", overrides)))
+    return overrides
 
 
-def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_limit_it_is_not() -> None:
+def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_limit_it_is_not(tmp_path: Path) -> None:
     """The failure the issue measured: standing after the wall run, a forward shove took the DCM past the usable
     toe edge while the QP delivered almost none of the backward force asked; it fell into the wall."""
-    log, metrics = _wall_shoved(True)
+    kept = run_scenario(load_scenario("wall", _wall_shoved(True)), tmp_path / "kept", video=False)
+    log, metrics = kept.log, kept.metrics
     assert metrics.success, metrics.failure_reason
     after = log["t"] >= 2.6
     assert log["foot_tilt_deg"][after].max() < 1.0
     assert np.abs(log["dcm"][after, 0]).max() > 0.05  # pushed near the edge (the usable toe: 0.09 m)
-    _, paper = _wall_shoved(False)
+    image = (plt.imread(tmp_path / "kept" / "balance.png")[..., :3] * 255).astype(int)
+    for rgb in ((31, 119, 180), (214, 39, 40), (44, 160, 44)):  # tab:blue, tab:red, tab:green lines drawn
+        assert (np.abs(image - rgb).sum(axis=-1) < 30).sum() > 200, rgb
+    _, paper = record(build(load_scenario("wall", _wall_shoved(False))))
     assert paper.fall

@@ -10,6 +10,10 @@ the scenario's ``[figures]``: the wall simulation's Figs. 6-9, the chair's 11a-b
   (paper Fig. 7).
 - ``cam``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
 - ``waist_arm``: waist pitch and the right arm's joints, commanded and measured (paper Fig. 9).
+- ``balance.png``, only when the standing balance (``strategy.cmp_limit``) changed the CoM wrench: around the
+  ticks where it did, the DCM and the CoPs along x (the one the commanded wrench needs, the limited one on the
+  usable edge), the CoM force along x (commanded, given to the QP, delivered) and the base pitch. No paper
+  figure: beyond the paper.
 """
 
 from __future__ import annotations
@@ -29,9 +33,9 @@ import pinocchio as pin  # noqa: E402
 from upright.metrics import Metrics  # noqa: E402
 
 
-def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
-    """Vertical lines at the events up to time ``until``, their labels staggered so that close events stay
-    readable."""
+def _events(ax: Any, metrics: Metrics, until: float = math.inf, since: float = -math.inf) -> None:
+    """Vertical lines at the events from ``since`` to ``until`` (s), their labels staggered so that close events
+    stay readable."""
     ev = metrics.events
     for row, name, when, style in (  # the label rows: detach, switch and settled can be close, push is early
         (0, "push", ev.push_start, ":"),
@@ -39,7 +43,7 @@ def _events(ax: Any, metrics: Metrics, until: float = math.inf) -> None:
         (2, "switch", ev.switch, "--"),
         (0, "settled", ev.settled, ":"),
     ):
-        if when is not None and when <= until:
+        if when is not None and since <= when <= until:
             ax.axvline(when, color="0.4", ls=style, lw=0.8)
             y = 1.0 - 0.06 * row
             ax.text(when, y, f" {name}", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
@@ -160,4 +164,37 @@ def write_plots(
         ax.set_xlabel("t (s)")
     fig.suptitle("Waist and right-arm motion" + _cf("waist_arm", labels))
     written.append(_save(fig, _file(out, "waist_arm", labels)))
-    return written
+    balance = _balance_plot(log, metrics, out)
+    return written + ([balance] if balance is not None else [])
+
+
+def _balance_plot(log: dict[str, np.ndarray], metrics: Metrics, out: Path) -> Path | None:
+    """``balance.png`` of the module docstring, or None when the limit never acted."""
+    t = log["t"]
+    acted = np.any(log["com_wrench_limited"] != log["com_wrench_cmd"], axis=1)
+    if not acted.any():
+        return None
+    first, last = t[np.argmax(acted)], t[len(acted) - 1 - np.argmax(acted[::-1])]
+    mask = (t >= first - 0.3) & (t <= last + 0.5)
+    pitch = np.degrees([pin.rpy.matrixToRpy(pin.Quaternion(r[6], r[3], r[4], r[5]).matrix())[1] for r in log["q"]])
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    axes[0].plot(t[mask], log["dcm"][mask, 0], color="tab:green", label="DCM")
+    axes[0].plot(t[mask], log["cop_needed"][mask, 0], color="tab:blue", lw=0.9, label="CoP the commanded wrench needs")
+    axes[0].plot(t[mask], log["cop_limited"][mask, 0], color="tab:red", label="CoP of the limited wrench")
+    axes[0].set_ylabel("x (m)")
+    axes[0].set_ylim(-0.3, 0.3)
+    axes[1].plot(t[mask], log["com_wrench_cmd"][mask, 0], color="tab:blue", label=r"$w_c^{cmd,x}$ (commanded)")
+    axes[1].plot(t[mask], log["com_wrench_limited"][mask, 0], color="tab:orange", label="limited (to the QP)")
+    axes[1].plot(t[mask], log["com_wrench"][mask, 0], color="tab:red", ls="--", label=r"$w_c^x$ (QP)")
+    axes[1].set_ylabel("CoM force x (N)")
+    axes[2].plot(t[mask], pitch[mask], color="tab:blue")
+    axes[2].set_ylabel("base pitch (deg)")
+    axes[2].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        _events(ax, metrics, until=float(t[mask][-1]), since=float(t[mask][0]))
+    axes[0].legend(fontsize=8)
+    axes[1].legend(fontsize=8)
+    axes[2].set_xlim(t[mask][0], t[mask][-1])
+    axes[0].set_title("Standing balance: the CoM wrench limited to what the feet can do")
+    return _save(fig, out / "balance.png")

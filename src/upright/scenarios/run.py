@@ -61,6 +61,7 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
     robot = built.robot
     com_vel, cam, foot_tilt = _derived(robot, run.q, run.v)
     b = controller.b
+    limits = [tk.wbc.cmp_limit for tk in ticks]  # the CoM wrench limit of each tick, None where it was off
     if np.array_equal(run.q, run.q_measured) and np.array_equal(run.v, run.v_measured):
         com_meas, com_vel_meas = run.com, com_vel
     else:
@@ -89,8 +90,9 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "com_wrench_cmd": np.array([tk.wbc.desired_wrench for tk in ticks]),
         "com_wrench_limited": np.array([tk.wbc.qp.desired for tk in ticks]),
         "com_wrench": np.array([tk.wbc.qp.com_wrench for tk in ticks]),
-        "cop_needed": np.array([tk.wbc.cmp_limit.cop_needed if tk.wbc.cmp_limit else (np.nan, np.nan) for tk in ticks]),
-        "cmp_offset": np.array([tk.wbc.cmp_limit.cmp_offset if tk.wbc.cmp_limit else (0.0, 0.0) for tk in ticks]),
+        "cop_needed": np.array([c.cop_needed if c else (np.nan, np.nan) for c in limits]),
+        "cop_limited": np.array([c.cop if c else (np.nan, np.nan) for c in limits]),
+        "cmp_offset": np.array([c.cmp_offset if c else (0.0, 0.0) for c in limits]),
         "cam": cam,
         "cam_ref": np.array([tk.cam_ref for tk in ticks]),
         "cam_optimized": np.array([tk.cam.cam if tk.cam is not None else np.zeros(3) for tk in ticks]),
