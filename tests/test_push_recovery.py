@@ -65,7 +65,7 @@ def _wall_shoved(standing_balance: bool) -> list[str]:
         "run.duration=4.6",
     ]
     if not standing_balance:  # the paper's wrench QP as printed
-        overrides += ["strategy.cmp_limit='off'", "contact.standing_cop_margin=-1"]
+        overrides += ["strategy.cmp_limit=off", "contact.standing_cop_margin=-1"]
     return overrides
 
 

@@ -65,7 +65,8 @@ def test_every_scenario_stands_up(nominal) -> None:
     # The plots named after the paper's figures they reproduce (the scenario's [figures]).
     names = {
         "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
-        "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png"),
+        # and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise
+        "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
     }[scenario.name]
     for name in names:  # each figure has its data drawn: the measured (blue) and commanded (red) lines
