@@ -1,5 +1,6 @@
-"""The CoM wrench kept within what the feet can do: the CoP saturated at the support polygon, the rest taken by
-a bounded CMP-CoP offset (angular momentum, the hip strategy) and only then by the force. Beyond the paper.
+"""The CoM wrench kept within what the feet can do: the CoP saturated at the support polygon, the desired moment
+kept and the force cut, unless the DCM needs the force; then the moment gives way (angular momentum, the hip
+strategy), by a bounded CMP-CoP offset. Beyond the paper.
 
 A desired CoM wrench ``(f, tau)`` (world, moment about the CoM ``c``) on feet whose soles lie in the plane
 ``z = p_z`` puts the centre of pressure at (h = c_z - p_z)
@@ -10,7 +11,7 @@ A desired CoM wrench ``(f, tau)`` (world, moment about the CoM ``c``) on feet wh
 range, no contact wrench realizes the desired one; the wrench QP (6) then finds the least-squares compromise
 of its weights, and with the moment weighted above the force (as the paper does) that compromise gives up the
 force: a robot pushed beyond the usable edge gets almost none of the restoring force its CoM impedance asks
-for, and its DCM walks out over the toes (measured on Talos after a 20 N s shove, ``notes/edge-of-support``).
+for, and its DCM walks out over the toes (measured on Talos standing after the wall run, shoved forward by 18 N s).
 
 `limit_com_wrench` makes the priorities explicit instead. Per horizontal axis, with the moment written as
 ``mu = (tau_y, -tau_x)`` so that ``p = r - mu / f_z`` on both axes, and the CoP ``p_d`` of the desired wrench
