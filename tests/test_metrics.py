@@ -32,6 +32,7 @@ def _evaluate(
     roll: np.ndarray | None = None,
     bodies: list[str] | None = None,
     switch: float | None = 0.5,
+    push: tuple[float, float] | None = None,
 ) -> Metrics:
     n = len(com)
     t = np.arange(n) * DT
@@ -55,6 +56,7 @@ def _evaluate(
         foot_tilt_deg=zero,
         qp_failures=0,
         wall_time=1.0,
+        push=push,
     )
 
 
@@ -132,3 +134,28 @@ def test_nan_in_the_state_is_a_divergence() -> None:
 def test_every_category_is_in_the_documented_list() -> None:
     assert len(set(CATEGORIES)) == len(CATEGORIES) == 8
     assert math.isclose(SUPPORT.centre[0], -0.0075)
+
+
+def _shoved(n: int, out: tuple[int, int], x: float = 0.12) -> np.ndarray:
+    """Standing still but for ticks ``out`` (start, end), when the CoM sits ``x`` (m) ahead, past the polygon."""
+    com = _still(n)
+    com[out[0] : out[1], 0] = x
+    return com
+
+
+def test_a_push_after_standing_gives_two_seconds_after_its_end_to_stand_still_again() -> None:
+    com = _shoved(600, (352, 420))  # out of the polygon from 3.52 to 4.2 s, still again from 4.2 s
+    without = _evaluate(com)
+    assert not without.success and "after the 3.10 s deadline" in without.failure_reason
+    pushed = _evaluate(com, push=(3.5, 3.6))
+    assert pushed.success and pushed.events.settled == pytest.approx(4.2, abs=0.02)
+    late = _evaluate(_shoved(600, (352, 570)), push=(3.5, 3.6))  # still again only at 5.7 s > 3.6 + 2
+    assert not late.success and "after the 5.60 s deadline" in late.failure_reason
+
+
+def test_a_push_after_3_1_s_must_find_the_robot_standing() -> None:
+    com = _shoved(600, (0, 320))  # never standing before 3.2 s, then a push at 3.5 s
+    m = _evaluate(com, push=(3.5, 3.6))
+    assert not m.success and m.failure_reason == "it was not standing still by 3.1 s, before the push at 3.50 s"
+    early = _evaluate(_shoved(600, (100, 250)), push=(1.0, 1.1))  # a push during the rise: 3.1 s as without
+    assert early.success
