@@ -80,15 +80,36 @@ def test_hands_or_thighs_off_the_chair_or_out_of_reach_are_refused(override: str
         build(load_scenario("chair", [override]))
 
 
-def test_a_start_the_hands_cannot_hold_at_hand_x_is_found_along_the_armrests() -> None:
-    """CoM 3 cm nearer the feet than the default: with the hands at initial.hand_x no sitting posture exists
-    (the forearms vertical, the shoulders at their limits); 3 cm forward on the armrests one does, and it is
-    held at rest. Without the search the start is refused, naming the task that missed."""
-    built = build(load_scenario("chair", ["initial.com_x=-0.17", "run.duration=0.05"]))
-    assert len(built.notes) == 1 and built.notes[0].startswith("hands at x = -0.17 m on the armrests")
+def test_a_start_3_cm_nearer_the_feet_is_found_with_the_hands_where_asked() -> None:
+    """CoM 3 cm nearer the feet than the default, the hands at initial.hand_x and no search along the armrests:
+    the forearms vertical put the shoulders and wrists near their limits, where the inverse kinematics' exact
+    steps cycle short of the targets; its Levenberg-Marquardt refinement finds the posture, and it is held."""
+    built = build(load_scenario("chair", ["initial.com_x=-0.17", "initial.hand_x_search=0", "run.duration=0.05"]))
+    assert built.notes == ()
     hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
-    np.testing.assert_allclose([p[0] for p in hands], -0.17, atol=1e-4)
+    np.testing.assert_allclose([p[0] for p in hands], -0.2, atol=1e-4)
     np.testing.assert_allclose(built.robot.com(built.q0)[0], -0.17, atol=1e-4)
-    with pytest.raises(InfeasibleStart, match="right_hand tilt misses its target"):
-        build(load_scenario("chair", ["initial.com_x=-0.17", "initial.hand_x_search=0"]))
+
+
+def test_a_hand_placement_that_cannot_hold_moves_along_the_armrests(monkeypatch) -> None:
+    """When no posture holds the hands at initial.hand_x, the nearest placement along the armrests that does is
+    taken and the run says so; without the search the start is refused with the first refusal."""
+    import upright.scenarios.build as build_module
+
+    original = build_module._posture
+
+    def refuse_at_default(robot, s, scene, hand_x):
+        if abs(hand_x - s.initial.hand_x) < 1e-9:
+            raise InfeasibleStart("chair: refused here on purpose")
+        return original(robot, s, scene, hand_x)
+
+    monkeypatch.setattr(build_module, "_posture", refuse_at_default)
+    built = build(load_scenario("chair", ["run.duration=0.05"]))
+    assert len(built.notes) == 1 and built.notes[0].startswith("hands at x = -0.23 m on the armrests")
+    assert "refused here on purpose" in built.notes[0]
+    hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
+    np.testing.assert_allclose([p[0] for p in hands], -0.23, atol=1e-4)
+    with pytest.raises(InfeasibleStart, match="refused here on purpose"):
+        build(load_scenario("chair", ["initial.hand_x_search=0"]))
+    monkeypatch.undo()
     assert build(load_scenario("chair", ["run.duration=0.05"])).notes == ()  # the default needs no search

@@ -26,6 +26,21 @@ def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
         )
 
 
+def test_a_lean_near_the_straight_arm_is_found(talos: RobotModel) -> None:
+    """Far from the wall with the trunk joint at its limit, the exact steps of the main loop grow near the arms'
+    straight singularity and cycle 3.4 mm short of the hands' targets; the Levenberg-Marquardt refinement
+    reaches them."""
+    solution = wall_lean_posture(talos, wall_distance=0.935, hand_height=1.25, hand_spacing=0.6, com_x=0.17)
+    assert solution.converged and solution.max_residual < 1e-6
+    q = solution.q
+    assert np.all(q[7:] >= talos.position_lower) and np.all(q[7:] <= talos.position_upper)
+    assert talos.com(q)[0] == pytest.approx(0.17, abs=1e-6)
+    for hand, y in zip(talos.spec.hands, (0.3, -0.3), strict=True):
+        np.testing.assert_allclose(
+            talos.frame_placement(q, hand.name).translation, [0.935 - hand.radius, y, 1.25], atol=1e-6
+        )
+
+
 def test_unreachable_wall_is_refused_with_the_task_that_fails(talos: RobotModel) -> None:
     with pytest.raises(PostureError, match=r"no posture puts the hands on the wall at x = 2.5 m.*misses its target by"):
         wall_lean_posture(talos, wall_distance=2.5, hand_height=1.1, hand_spacing=0.6, com_x=0.1)

@@ -129,53 +129,7 @@ def solve_posture(
     }
     residuals: dict[str, float] = {}
     for it in range(1, iterations + 1):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        jacs, errs, weights = [], [], []
-        residuals = {}
-        for name, target in targets.soles.items():
-            fid = frame_ids[name]
-            err = pin.log6(data.oMf[fid].actInv(target)).vector
-            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-            jacs.append(jac)
-            errs.append(err)
-            weights.append(np.ones(6))
-            residuals[name] = float(np.linalg.norm(err))
-        for name, target in targets.hands.items():
-            fid = frame_ids[name]
-            err = np.asarray(target) - data.oMf[fid].translation
-            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
-            jacs.append(jac)
-            errs.append(err)
-            weights.append(np.ones(3))
-            residuals[name] = float(np.linalg.norm(err))
-        aligned = {name: (plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
-        aligned.update({name: (UP, np.eye(3)[:2]) for name in targets.vertical})
-        for name, plane in targets.seated.items():
-            fid = frame_ids[name]
-            err = np.array([plane.offset - plane.normal @ data.oMf[fid].translation])
-            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
-            jacs.append((plane.normal @ jac)[None])
-            errs.append(err)
-            weights.append(np.ones(1))
-            residuals[name] = float(abs(err[0]))
-        for name, (normal, tangents) in aligned.items():
-            fid = frame_ids[name]
-            tilt = np.cross(data.oMf[fid].rotation[:, 2], normal)  # the rotation (world) that turns its z to normal
-            jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:]
-            jacs.append(tangents @ jac)
-            errs.append(tangents @ tilt)
-            weights.append(np.ones(2))
-            residuals[f"{name} tilt"] = float(np.linalg.norm(tangents @ tilt))
-        if targets.com is not None:
-            axes = list(targets.com_axes)
-            com = pin.centerOfMass(model, data, q)
-            jcom = pin.jacobianCenterOfMass(model, data, q)
-            err = (np.asarray(targets.com) - com)[axes]
-            jacs.append(jcom[axes])
-            errs.append(err)
-            weights.append(np.ones(len(axes)))
-            residuals["com"] = float(np.linalg.norm(err))
+        jacs, errs, weights, residuals = _hard_tasks(model, data, q, targets, frame_ids)
         if max(residuals.values(), default=0.0) < tolerance:
             return PostureSolution(q, residuals, True, it - 1)
         posture_jac = np.zeros((robot.n_joints, robot.nv))
@@ -219,7 +173,101 @@ def solve_posture(
             step *= 0.2 / norm
         q = pin.integrate(model, q, step)
         q[7:] = np.clip(q[7:], robot.position_lower, robot.position_upper)
-    return PostureSolution(q, residuals, max(residuals.values(), default=0.0) < tolerance, iterations)
+    q, residuals, converged = _refine(robot, targets, q, frame_ids, (lower, upper), iterations, tolerance)
+    return PostureSolution(q, residuals, converged, iterations)
+
+
+def _hard_tasks(
+    model: pin.Model, data: pin.Data, q: np.ndarray, targets: PostureTargets, frame_ids: dict[str, int]
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], dict[str, float]]:
+    """The hard tasks of the module docstring at ``q``: their Jacobians (rows x nv), errors, per-row weights
+    and residual norms (m or rad) by task name."""
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    jacs, errs, weights = [], [], []
+    residuals: dict[str, float] = {}
+    for name, target in targets.soles.items():
+        fid = frame_ids[name]
+        err = pin.log6(data.oMf[fid].actInv(target)).vector
+        jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL))
+        errs.append(err)
+        weights.append(np.ones(6))
+        residuals[name] = float(np.linalg.norm(err))
+    for name, target in targets.hands.items():
+        fid = frame_ids[name]
+        err = np.asarray(target) - data.oMf[fid].translation
+        jacs.append(pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3])
+        errs.append(err)
+        weights.append(np.ones(3))
+        residuals[name] = float(np.linalg.norm(err))
+    aligned = {name: (plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
+    aligned.update({name: (UP, np.eye(3)[:2]) for name in targets.vertical})
+    for name, plane in targets.seated.items():
+        fid = frame_ids[name]
+        err = np.array([plane.offset - plane.normal @ data.oMf[fid].translation])
+        jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+        jacs.append((plane.normal @ jac)[None])
+        errs.append(err)
+        weights.append(np.ones(1))
+        residuals[name] = float(abs(err[0]))
+    for name, (normal, tangents) in aligned.items():
+        fid = frame_ids[name]
+        tilt = np.cross(data.oMf[fid].rotation[:, 2], normal)  # the rotation (world) that turns its z to normal
+        jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:]
+        jacs.append(tangents @ jac)
+        errs.append(tangents @ tilt)
+        weights.append(np.ones(2))
+        residuals[f"{name} tilt"] = float(np.linalg.norm(tangents @ tilt))
+    if targets.com is not None:
+        axes = list(targets.com_axes)
+        com = pin.centerOfMass(model, data, q)
+        err = (np.asarray(targets.com) - com)[axes]
+        jacs.append(pin.jacobianCenterOfMass(model, data, q)[axes])
+        errs.append(err)
+        weights.append(np.ones(len(axes)))
+        residuals["com"] = float(np.linalg.norm(err))
+    return jacs, errs, weights, residuals
+
+
+def _refine(
+    robot: RobotModel,
+    targets: PostureTargets,
+    q: np.ndarray,
+    frame_ids: dict[str, int],
+    bounds: tuple[np.ndarray, np.ndarray],
+    iterations: int,
+    tolerance: float,
+) -> tuple[np.ndarray, dict[str, float], bool]:
+    """Levenberg-Marquardt on the hard tasks alone, under the joint bounds, from where the main loop stopped:
+    a step is taken only when it lowers the squared task error, and the damping grows tenfold when it does
+    not (and shrinks when it does). Near the arms' straight singularity the main loop's exact steps are large,
+    get clipped and cycle; this converges there (and leaves the posture term behind, which is only a
+    tie-breaker). Returns (q, residuals, converged)."""
+    model, data = robot.model, robot.model.createData()
+    lower, upper = bounds
+    jacs, errs, weights, residuals = _hard_tasks(model, data, q, targets, frame_ids)
+    cost = float(sum(w @ e**2 for w, e in zip(weights, errs, strict=True)))
+    mu = 1e-3
+    for _ in range(iterations):
+        if max(residuals.values(), default=0.0) < tolerance or mu > 1e6:
+            break
+        jac, err, w = np.vstack(jacs), np.concatenate(errs), np.concatenate(weights)
+        hess = jac.T @ (w[:, None] * jac) + mu * np.eye(robot.nv)
+        step, _, exitflag, _ = daqp.solve(
+            hess, -jac.T @ (w * err), np.zeros((0, robot.nv)),
+            np.concatenate([np.full(6, 1e30), upper - q[7:]]), np.concatenate([np.full(6, -1e30), lower - q[7:]]),
+        )  # fmt: skip
+        if exitflag != 1:
+            break
+        trial = pin.integrate(model, q, np.asarray(step))
+        trial[7:] = np.clip(trial[7:], robot.position_lower, robot.position_upper)
+        t_jacs, t_errs, t_weights, t_residuals = _hard_tasks(model, data, trial, targets, frame_ids)
+        t_cost = float(sum(w_ @ e**2 for w_, e in zip(t_weights, t_errs, strict=True)))
+        if t_cost < cost:
+            q, jacs, errs, weights, residuals, cost, mu = trial, t_jacs, t_errs, t_weights, t_residuals, t_cost, mu / 3
+        else:
+            mu *= 10.0
+    return q, residuals, max(residuals.values(), default=0.0) < tolerance
 
 
 def wall_lean_posture(
