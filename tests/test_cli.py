@@ -86,7 +86,7 @@ def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
     one_line_error(upright("run", "wall", "--set", "novalue"), "expected KEY=VALUE")
     one_line_error(upright("run", "wall", "--set", "figures.cam=../x"), "figures.cam must be up to 8 lowercase")
     one_line_error(
-        upright("run", "wall", "--set", "initial.com_x=0.16"), "out of the arms' reach: bring the wall nearer"
+        upright("run", "wall", "--set", "scene.wall_distance=1.4"), "out of the arms' reach: bring the wall nearer"
     )
     no_display = {"DISPLAY": "", "WAYLAND_DISPLAY": ""}
     one_line_error(upright("run", "wall", "--view", env=no_display), "--view needs a display")

@@ -145,7 +145,7 @@ def _posture(robot: RobotModel, s: Scenario, scene: SceneConfig, hand_x: float) 
         )
     except PostureError as exc:
         hint = ""
-        if scene.kind == "wall" and exc.task in {h.name for h in robot.spec.hands}:
+        if scene.kind == "wall" and exc.task in {"com", *(h.name for h in robot.spec.hands)}:
             hint = " (out of the arms' reach: bring the wall nearer with scene.wall_distance, or the CoM toward it)"
         raise InfeasibleStart(f"{s.name}: {exc}{hint}") from None
 
