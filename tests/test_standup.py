@@ -38,8 +38,11 @@ def test_every_scenario_stands_up(nominal) -> None:
     for detach in (ev.hand_detach_left, ev.hand_detach_right):
         assert detach is not None and ev.push_start < detach <= ev.switch
         assert (detach < ev.switch) == (cause == "singularity")
-    # The QP's rows (22) hold the torques within 75 % of the limits: the final clip never acts on a nominal run.
-    assert result.log["tau_clipped"].max() < 1e-6
+    # The QP's rows (22) hold the torques of the contact chains within 75 % of the limits: the final clip never
+    # acts on them in a nominal run (it may on a free joint: `wbc.free_joint_torque_rows = false`).
+    assert result.log["chain_clipped"].max() < 1e-6
+    if scenario.wbc.free_joint_torque_rows:
+        assert result.log["tau_clipped"].max() < 1e-6
     assert m.max_foot_tilt_deg < 3.0  # the feet stay flat: no rocking onto the toes
     assert m.qp_failures == 0
     assert m.max_com_vel_x > 0.2  # an agile push, not a slow creep

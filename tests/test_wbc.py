@@ -10,7 +10,7 @@ import pytest
 
 from upright.control.balance import BalanceController, foot_contacts, hand_contacts, quintic, seat_contacts
 from upright.control.contacts import ContactConfig
-from upright.control.wbc import PassivityWbc, WbcReference
+from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel
 from upright.posture import chair_sit_posture, wall_lean_posture
 from upright.run import RunLog, simulate
@@ -246,3 +246,29 @@ def test_a_straight_knee_gives_a_bounded_commanded_motion(talos: RobotModel, kne
     else:
         assert abs(exact[knee_index - 6]) > 1000.0
         assert abs(nudot[knee_index]) < 100.0
+
+
+def test_a_free_joint_at_its_bound_is_clipped_instead_of_cutting_the_ground_force(talos: RobotModel) -> None:
+    """Standing, the waist joint torso_2 commanded to accelerate at 30 rad/s^2 needs 65.5 N m, beyond its
+    58.5 N m bound. With (22) on every joint (the paper) the QP keeps it in bound by bending the CoM wrench
+    (170 N along x); with the rows on the contact chains only, it delivers the desired wrench and torso_2 is
+    clipped by 7 N m."""
+    q0 = talos.standing_configuration()
+    terms = talos.update(q0, np.zeros(talos.nv))
+    torso = talos.joint_index("torso_2_joint")
+    accelerations = np.zeros(talos.n_joints)
+    accelerations[torso] = 30.0
+    reference = replace(WbcReference.hold(terms.com, np.eye(3), q0[7:]), joint_accelerations=accelerations)
+    results = {}
+    for rows in (True, False):
+        wbc = PassivityWbc(talos, WbcConfig(free_joint_torque_rows=rows))
+        for c in foot_contacts(talos, FEET):
+            wbc.add_contact(c)
+        results[rows] = wbc.command(terms, reference, 0.0)
+    bound = 0.75 * talos.effort_limit[torso]
+    paper, chains = results[True], results[False]
+    assert paper.qp.status == "optimal" and chains.qp.status == "optimal"
+    assert np.linalg.norm(paper.qp.com_wrench[:3] - paper.desired_wrench[:3]) > 100.0
+    assert paper.tau_clipped < 1e-6 and abs(paper.tau[torso]) == pytest.approx(bound, abs=1e-6)
+    np.testing.assert_allclose(chains.qp.com_wrench, chains.desired_wrench, atol=0.5)
+    assert chains.tau_clipped > 3.0 and abs(chains.tau[torso]) == pytest.approx(bound)

@@ -109,6 +109,14 @@ class WbcConfig:
             only contacts, it is first limited to what they can do (`upright.control.cmp`: the CoP saturated
             at the soles' usable range, the moment kept unless the DCM needs the force), beyond the paper.
             `PassivityWbc.set_cmp_limit` changes it during a run.
+        free_joint_torque_rows: True: the QP bounds the torque of every joint by (22), as the paper. False:
+            only of the joints on an active contact's chain (legs on the ground, arms pushing); a free joint
+            (waist, an arm that has let go, head) at its bound is clipped after (7) and lags its own
+            reference, instead of the QP cutting the ground force to keep it in bound. In the centroidal
+            coordinates of (2) every joint's torque depends on the contact wrenches (a waist joint's through
+            the upper body's share of the CoM acceleration); on Talos, rising from the wall, ``torso_2``
+            (holding the trunk and the outstretched arms) sits at its bound for 0.3 s and the QP cut up to
+            300 N of vertical and 250 N of horizontal force to keep it there: the robot sank and fell.
     """
 
     com_stiffness: tuple[float, float, float] = (1500.0, 1500.0, 1500.0)
@@ -121,6 +129,7 @@ class WbcConfig:
     release_time: float = 0.2
     qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
     cmp_limit: CmpLimitConfig | None = None
+    free_joint_torque_rows: bool = True
 
     def __post_init__(self) -> None:
         gains = (*self.com_stiffness, *self.com_damping, *self.base_stiffness, *self.base_damping)
@@ -189,7 +198,10 @@ class WbcResult:
         releasing: contacts being released.
         free_joints: indices of the joints under joint impedance.
         tau_clipped: the largest change the final clip to tau_bar made to a torque (N m); 0 unless the wrench QP
-            fell back (the relaxed QP's bounds are exceeded by its slack; the damping-only torques are not bounded).
+            fell back (the relaxed QP's bounds are exceeded by its slack; the damping-only torques are not bounded)
+            or, with ``free_joint_torque_rows`` off, a free joint went beyond its bound.
+        chain_clipped: the same over the joints of the active contacts' chains only (N m): 0 whenever the QP's
+            rows (22) held.
         timing: wall-clock seconds of the stages of this tick (commanded motion, feedforward and impedance;
             QP build; QP solve; torques and the rest).
     """
@@ -203,6 +215,7 @@ class WbcResult:
     releasing: tuple[str, ...]
     free_joints: np.ndarray
     tau_clipped: float
+    chain_clipped: float
     timing: dict[str, float]
     cmp_limit: CmpLimit | None = None
 
@@ -225,6 +238,7 @@ class PassivityWbc:
         self._rotations: dict[str, np.ndarray] = {}
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._qp_limit_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._lifting: set[str] = set()  # contacts being released that have left (3)
         self._sole_names = {sole.name for sole in robot.spec.soles}
         self._cmp_limit = self.config.cmp_limit
@@ -261,6 +275,23 @@ class PassivityWbc:
                 in_chain[self._chains[name]] = True
             free = self._free_cache[active] = np.flatnonzero(~in_chain)
         return free
+
+    def _on_chains(self, free: np.ndarray) -> np.ndarray:
+        """A mask of the joints not in ``free`` (those on an active contact's chain)."""
+        mask = np.ones(self.robot.n_joints, bool)
+        mask[free] = False
+        return mask
+
+    def _qp_torque_limit(self, active: tuple[str, ...], free: np.ndarray) -> np.ndarray:
+        """The bound of (22) per joint for this contact set: tau_bar, none (1e30) on the free joints
+        unless ``free_joint_torque_rows`` (cached per contact set)."""
+        if self.config.free_joint_torque_rows:
+            return self.tau_limit
+        limit = self._qp_limit_cache.get(active)
+        if limit is None:
+            limit = self._qp_limit_cache[active] = self.tau_limit.copy()
+            limit[free] = 1e30  # DAQP reads bounds from 1e30 on as none
+        return limit
 
     # -- contact set -------------------------------------------------------------------------------------
     def add_contact(self, contact: Contact) -> None:
@@ -345,7 +376,7 @@ class PassivityWbc:
             jprime,
             desired if limited is None else limited.wrench,
             tau0,
-            self.tau_limit,
+            self._qp_torque_limit(tuple(c.name for c in contacts), free),
             t,
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
@@ -354,6 +385,7 @@ class PassivityWbc:
             tau = tau0 - jprime.T @ solution.vector  # (7)
         self._rotations = {k.name: k.rotation for k in kin}
         clipped = np.clip(tau, -self.tau_limit, self.tau_limit)
+        change = np.abs(clipped - tau)
         end = time.perf_counter()
         timing = {
             "reference_and_feedforward": mid - start,
@@ -370,7 +402,8 @@ class PassivityWbc:
             active_contacts=tuple(c.name for c in contacts),
             releasing=tuple(c.name for c in contacts if c.releasing),
             free_joints=free,
-            tau_clipped=float(np.max(np.abs(clipped - tau))) if tau.size else 0.0,
+            tau_clipped=float(np.max(change)) if tau.size else 0.0,
+            chain_clipped=float(np.max(change, initial=0.0, where=self._on_chains(free))) if tau.size else 0.0,
             timing=timing,
             cmp_limit=limited,
         )

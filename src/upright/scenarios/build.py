@@ -11,7 +11,7 @@ from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
 from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import ContactConfig
 from upright.control.standup import Phase, StandUp, StandUpConfig
-from upright.control.wbc import PassivityWbc, WbcReference
+from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.control.wrench_qp import QpStatus
 from upright.errors import SceneError
 from upright.model import RobotModel
@@ -64,7 +64,7 @@ def _wbc(robot: RobotModel, s: Scenario) -> PassivityWbc:
         contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat)
     else:
         contacts += hand_contacts(robot, WALL_NORMAL, hands)
-    wbc = PassivityWbc(robot)
+    wbc = PassivityWbc(robot, WbcConfig(free_joint_torque_rows=s.wbc.free_joint_torque_rows))
     for contact in contacts:
         wbc.add_contact(contact)
     return wbc

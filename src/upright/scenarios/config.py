@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from upright.control.cmp import CmpLimitConfig
+from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -128,6 +129,15 @@ class StrategySection:
 
 
 @dataclass(frozen=True)
+class WbcSection:
+    """The whole-body controller (see `upright.control.wbc.WbcConfig`). ``free_joint_torque_rows``: the wrench
+    QP bounds every joint's torque by (22), as the paper; false bounds only the joints on an active contact's
+    chain and clips the free ones (waist, arms that have let go, head) after (7), beyond the paper."""
+
+    free_joint_torque_rows: bool = WbcConfig.free_joint_torque_rows
+
+
+@dataclass(frozen=True)
 class DisturbanceSection:
     """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
 
@@ -179,6 +189,7 @@ class Scenario:
     initial: InitialSection = field(default_factory=InitialSection)
     contact: ContactSection = field(default_factory=ContactSection)
     strategy: StrategySection = field(default_factory=StrategySection)
+    wbc: WbcSection = field(default_factory=WbcSection)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorsSection = field(default_factory=SensorsSection)
     figures: FiguresSection = field(default_factory=FiguresSection)

@@ -102,6 +102,7 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "torque_ratio": np.array([tk.wbc.torque_ratio for tk in ticks]),
         "qp_status": np.array([tk.wbc.qp.status.value for tk in ticks]),
         "tau_clipped": np.array([tk.wbc.tau_clipped for tk in ticks]),
+        "chain_clipped": np.array([tk.wbc.chain_clipped for tk in ticks]),
         "foot_tilt_deg": foot_tilt,
     }
     for name in robot.contact_specs:
