@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from upright.robots import get_robot_spec
 from upright.scenarios import load_scenario, scenario_names
 from upright.scenarios.run import run_scenario
 
@@ -166,3 +167,22 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     assert m.events.detach_cause == {"left_hand": "singularity", "right_hand": "singularity"}
     assert m.events.switch is not None and m.events.hand_detach_left is not None
     assert 0.0 < m.events.switch - m.events.hand_detach_left <= 0.05  # the paper's order, within 50 ms
+
+
+def test_an_arm_that_starts_near_straight_lets_go_after_extending(tmp_path: Path) -> None:
+    """With the wall at 1.055 m the arms start within 40 degrees of straight: the paper's fixed threshold lets
+    go at the push's first tick (0.1 s), before any push. With ``strategy.elbow_extension = 0.3`` each hand
+    lets go once its elbow has come within 70 % of its starting angle from straight, after the push has begun."""
+    far = ["initial.com_x=0.21", "scene.wall_distance=1.055", "run.duration=0.5"]
+    paper = run_scenario(load_scenario("wall", [*far, "strategy.elbow_extension=0"]), tmp_path / "a", video=False)
+    assert paper.metrics.events.hand_detach_left == pytest.approx(0.1, abs=1e-9)
+    result = run_scenario(load_scenario("wall", [*far, "strategy.elbow_extension=0.3"]), tmp_path / "b", video=False)
+    ev, log = result.metrics.events, result.log
+    spec = get_robot_spec("talos")
+    for side, detach in (("left", ev.hand_detach_left), ("right", ev.hand_detach_right)):
+        assert detach is not None and detach > 0.15 and ev.detach_cause[f"{side}_hand"] == "singularity"
+        elbow = 7 + spec.actuated_joints.index(f"arm_{side}_4_joint")
+        k = int(np.argmin(np.abs(log["t"] - detach)))
+        start = abs(log["q"][0, elbow] - spec.elbow_straight)
+        assert start < np.radians(40.0)
+        assert abs(log["q"][k, elbow] - spec.elbow_straight) == pytest.approx(0.7 * start, abs=np.radians(0.5))

@@ -85,6 +85,11 @@ class StandUpConfig:
         push_smoothing: K_t of (25) (s); 0.05.
         switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
         elbow_threshold: detach a hand when its elbow is within this angle of straight (rad); 40 degrees.
+        elbow_extension: 0: the fixed ``elbow_threshold``, as printed. Else an arm that starts within the
+            threshold detaches once it has extended by this fraction of its starting angle from straight (its
+            threshold is ``min(elbow_threshold, (1 - elbow_extension) theta_0)``), beyond the paper: with the
+            wall far, Talos's arms start 28-40 degrees from straight, the fixed threshold lets go at the push's
+            first tick, before any push, and the robot falls forward.
         hand_release_time: duration of a hand's release ramp (s).
         seat_release_time: duration of the seat surfaces' release ramp at seat-off (s).
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
@@ -119,6 +124,7 @@ class StandUpConfig:
     push_smoothing: float = 0.05
     switch_horizon: float = 0.15
     elbow_threshold: float = math.radians(40.0)
+    elbow_extension: float = 0.0
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     posture_time: float = 1.0
@@ -223,6 +229,7 @@ class StandUp:
         self._hands = [h.name for h in robot.spec.hands]
         self._seat = [c.name for c in robot.spec.seat if c.name in wbc.contacts]
         self._elbow = {h.name: robot.joint_index(e) for h, e in zip(robot.spec.hands, robot.spec.elbows, strict=True)}
+        self._elbow_threshold = {hand: self._detach_angle(float(self.q0[7 + j])) for hand, j in self._elbow.items()}
         self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * dcm.GRAVITY])
         self.cam_reference = CamReference(
@@ -251,7 +258,7 @@ class StandUp:
             for hand in self._hands:
                 if hand in self.wbc.contacts and hand not in self._released_at:
                     q_elbow = terms.q[7 + self._elbow[hand]]
-                    if abs(q_elbow - self.robot.spec.elbow_straight) < cfg.elbow_threshold:
+                    if abs(q_elbow - self.robot.spec.elbow_straight) < self._elbow_threshold[hand]:
                         self._release(hand, t, terms, "singularity")
             if dcm.switch_condition(float(xi[0]), v_switch, 0.0, self.alpha):  # (17)
                 self._start_rising(t, xi, v, terms)
@@ -290,6 +297,15 @@ class StandUp:
             )
         )
         return result
+
+    def _detach_angle(self, elbow0: float) -> float:
+        """The elbow's angle from straight (rad) below which its hand detaches, for an arm starting at
+        ``elbow0`` (rad): `StandUpConfig.elbow_threshold`, or less by ``elbow_extension``."""
+        cfg = self.config
+        if cfg.elbow_extension == 0.0:
+            return cfg.elbow_threshold
+        start = abs(elbow0 - self.robot.spec.elbow_straight)
+        return min(cfg.elbow_threshold, (1.0 - cfg.elbow_extension) * start)
 
     def release_time(self, contact: str) -> float | None:
         """When the strategy released a hand or seat surface (s), None if it has not."""

@@ -79,6 +79,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         push_smoothing=st.push_smoothing,
         switch_horizon=st.switch_horizon,
         elbow_threshold=math.radians(st.elbow_threshold_deg),
+        elbow_extension=st.elbow_extension,
         hand_release_time=st.hand_release_time,
         seat_release_time=st.seat_release_time,
         switch_vrp_margin=s.contact.foot_cop_margin if st.switch_vrp_on_feet else None,

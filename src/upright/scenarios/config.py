@@ -112,13 +112,17 @@ class StrategySection:
     the switch on (``"rising"``) or once the robot has settled (``"standing"``), the WBC's desired CoM wrench
     is limited to what the feet can do (the CoP at the usable edge, the moment kept unless the DCM needs the
     force, by at most ``cmp_max_offset`` (m) of CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it
-    protects; `upright.control.cmp`), beyond the paper; ``"off"`` gives the QP the desired wrench as it is."""
+    protects; `upright.control.cmp`), beyond the paper; ``"off"`` gives the QP the desired wrench as it is.
+    ``elbow_extension``: an arm that starts within ``elbow_threshold_deg`` of straight detaches once it has
+    extended by this fraction of its starting angle from straight, beyond the paper; 0 keeps the fixed
+    threshold (such an arm lets go at the push's first tick)."""
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
     push_smoothing: float = 0.05
     switch_horizon: float = 0.15
     elbow_threshold_deg: float = 40.0
+    elbow_extension: float = 0.0
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     switch_vrp_on_feet: bool = False
@@ -232,6 +236,7 @@ class Scenario:
             ("strategy.push_smoothing", st.push_smoothing, 0.0, 1.0, True, False),
             ("strategy.switch_horizon", st.switch_horizon, 0.0, 2.0, True, False),
             ("strategy.elbow_threshold_deg", st.elbow_threshold_deg, 0.0, 180.0, False, True),
+            ("strategy.elbow_extension", st.elbow_extension, 0.0, 1.0, False, True),
             ("strategy.hand_release_time", st.hand_release_time, 0.0, 1.0, False, False),
             ("strategy.seat_release_time", st.seat_release_time, 0.0, 1.0, False, False),
             ("strategy.cmp_max_offset", st.cmp_max_offset, 0.0, 1.0, False, False),
