@@ -60,12 +60,12 @@ def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotMo
 def _wall_shoved(standing_balance: bool) -> list[str]:
     overrides = [
         f"disturbance.push_force={list(_shove(0.0))}",
-        "disturbance.push_time=2.6",  # after settling (2.21 s)
+        "disturbance.push_time=2.6",  # after settling (1.68 s; 2.21 s on the paper's QP)
         f"disturbance.push_duration={DURATION}",
         "run.duration=4.6",
     ]
     if not standing_balance:  # the paper's wrench QP as printed
-        overrides += ["strategy.cmp_limit=off", "contact.standing_cop_margin=-1"]
+        overrides += ["strategy.cmp_limit=off", "contact.standing_cop_margin=-1", "wbc.free_joint_torque_rows=true"]
     return overrides
 
 

@@ -153,8 +153,10 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     """Wall, CoM 0.25 m: (16)-(17) with the observer's VRP (as printed) fire while the hands' push is still in
     it; the hands let go at the switch with a DCM the feet cannot bring back, and Talos falls forward. With the
     VRP clamped to what the feet can hold (the wall scenario's setting) the push goes on until the elbows
-    reach the singularity, and it stands up."""
-    start = ["initial.com_x=0.25"]
+    reach the singularity, and it stands up. (Both on the paper's wrench QP, every joint's torque row (22), and
+    its fixed elbow threshold: with the free joints' rows dropped the paper's switch stands up there too, see the
+    README.)"""
+    start = ["initial.com_x=0.25", "wbc.free_joint_torque_rows=true", "strategy.elbow_extension=0"]
     paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip
     feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
@@ -172,7 +174,8 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
 def test_an_arm_that_starts_near_straight_lets_go_after_extending(tmp_path: Path) -> None:
     """With the wall at 1.055 m the arms start within 40 degrees of straight: the paper's fixed threshold lets
     go at the push's first tick (0.1 s), before any push. With ``strategy.elbow_extension = 0.3`` each hand
-    lets go once its elbow has come within 70 % of its starting angle from straight, after the push has begun."""
+    lets go once its elbow has come within 70 % of its starting angle from straight, after the push has begun
+    (the default wall's arms start 48 degrees from straight: there the threshold is 34 degrees, not 40)."""
     far = ["initial.com_x=0.21", "scene.wall_distance=1.055", "run.duration=0.5"]
     paper = run_scenario(load_scenario("wall", [*far, "strategy.elbow_extension=0"]), tmp_path / "a", video=False)
     assert paper.metrics.events.hand_detach_left == pytest.approx(0.1, abs=1e-9)

@@ -118,7 +118,7 @@ def write_plots(
     written.append(_save(fig, _file(out, "tracking", labels)))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    axes[0].plot(t, log["cam_ref"][:, 1], color="tab:red", label=r"$l_{c,y}^{ref}$")
+    axes[0].plot(t, log["cam_ref"][:, 1], color="tab:red", label=r"$l_{c,y}^{ref}$", lw=2.0)
     axes[0].plot(t, log["cam_optimized"][:, 1], color="tab:blue", ls="--", label="induced by the optimizer")
     axes[0].plot(t, log["cam"][:, 1], color="0.4", lw=0.8, label="measured")
     axes[0].set_ylabel(r"$l_{c,y}$ (kg m²/s)")

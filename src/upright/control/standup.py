@@ -85,11 +85,11 @@ class StandUpConfig:
         push_smoothing: K_t of (25) (s); 0.05.
         switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
         elbow_threshold: detach a hand when its elbow is within this angle of straight (rad); 40 degrees.
-        elbow_extension: 0: the fixed ``elbow_threshold``, as printed. Else an arm that starts within the
-            threshold detaches once it has extended by this fraction of its starting angle from straight (its
-            threshold is ``min(elbow_threshold, (1 - elbow_extension) theta_0)``), beyond the paper: with the
-            wall far, Talos's arms start 28-40 degrees from straight, the fixed threshold lets go at the push's
-            first tick, before any push, and the robot falls forward.
+        elbow_extension: 0: the fixed ``elbow_threshold``, as printed. Else an arm counts as at the
+            singularity only once it has also extended by this fraction of its starting angle theta_0 from
+            straight: its threshold is ``min(elbow_threshold, (1 - elbow_extension) theta_0)``, beyond the
+            paper. With the wall far Talos's arms start 28-45 degrees from straight; the fixed threshold lets go
+            at the push's first ticks, before the push has moved the CoM, and the robot falls forward.
         hand_release_time: duration of a hand's release ramp (s).
         seat_release_time: duration of the seat surfaces' release ramp at seat-off (s).
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
@@ -302,9 +302,9 @@ class StandUp:
         """The elbow's angle from straight (rad) below which its hand detaches, for an arm starting at
         ``elbow0`` (rad): `StandUpConfig.elbow_threshold`, or less by ``elbow_extension``."""
         cfg = self.config
+        start = abs(elbow0 - self.robot.spec.elbow_straight)
         if cfg.elbow_extension == 0.0:
             return cfg.elbow_threshold
-        start = abs(elbow0 - self.robot.spec.elbow_straight)
         return min(cfg.elbow_threshold, (1.0 - cfg.elbow_extension) * start)
 
     def release_time(self, contact: str) -> float | None:

@@ -113,9 +113,9 @@ class StrategySection:
     is limited to what the feet can do (the CoP at the usable edge, the moment kept unless the DCM needs the
     force, by at most ``cmp_max_offset`` (m) of CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it
     protects; `upright.control.cmp`), beyond the paper; ``"off"`` gives the QP the desired wrench as it is.
-    ``elbow_extension``: an arm that starts within ``elbow_threshold_deg`` of straight detaches once it has
-    extended by this fraction of its starting angle from straight, beyond the paper; 0 keeps the fixed
-    threshold (such an arm lets go at the push's first tick)."""
+    ``elbow_extension``: an arm lets go at the singularity once within ``elbow_threshold_deg`` of straight and
+    extended by at least this fraction of its starting angle from straight, beyond the paper; 0 keeps the
+    fixed threshold (an arm that starts within it lets go at the push's first tick)."""
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
