@@ -9,15 +9,17 @@ from upright.model import RobotModel
 from upright.posture import PostureError, SeatPlane, chair_sit_posture, wall_lean_posture
 
 
-def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
-    solution = wall_lean_posture(talos, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.2)
+def _check_lean(talos: RobotModel, wall: float, height: float, com_x: float) -> None:
+    """The wall lean at these targets converges within the joint limits, with the CoM, both hands (0.6 m apart)
+    and both soles (where they stand) on their targets."""
+    solution = wall_lean_posture(talos, wall_distance=wall, hand_height=height, hand_spacing=0.6, com_x=com_x)
     assert solution.converged and solution.max_residual < 1e-6
     q = solution.q
     assert np.all(q[7:] >= talos.position_lower) and np.all(q[7:] <= talos.position_upper)
-    assert talos.com(q)[0] == pytest.approx(0.2, abs=1e-6)
+    assert talos.com(q)[0] == pytest.approx(com_x, abs=1e-6)
     for hand, y in zip(talos.spec.hands, (0.3, -0.3), strict=True):
         np.testing.assert_allclose(
-            talos.frame_placement(q, hand.name).translation, [0.7 - hand.radius, y, 1.1], atol=1e-6
+            talos.frame_placement(q, hand.name).translation, [wall - hand.radius, y, height], atol=1e-6
         )
     q0 = talos.standing_configuration()
     for sole in talos.spec.soles:
@@ -26,19 +28,15 @@ def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
         )
 
 
+def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
+    _check_lean(talos, wall=0.7, height=1.1, com_x=0.2)
+
+
 def test_a_lean_near_the_straight_arm_is_found(talos: RobotModel) -> None:
     """Far from the wall with the trunk joint at its limit, the exact steps of the main loop grow near the arms'
     straight singularity and cycle 3.4 mm short of the hands' targets; the Levenberg-Marquardt refinement
     reaches them."""
-    solution = wall_lean_posture(talos, wall_distance=0.935, hand_height=1.25, hand_spacing=0.6, com_x=0.17)
-    assert solution.converged and solution.max_residual < 1e-6
-    q = solution.q
-    assert np.all(q[7:] >= talos.position_lower) and np.all(q[7:] <= talos.position_upper)
-    assert talos.com(q)[0] == pytest.approx(0.17, abs=1e-6)
-    for hand, y in zip(talos.spec.hands, (0.3, -0.3), strict=True):
-        np.testing.assert_allclose(
-            talos.frame_placement(q, hand.name).translation, [0.935 - hand.radius, y, 1.25], atol=1e-6
-        )
+    _check_lean(talos, wall=0.935, height=1.25, com_x=0.17)
 
 
 def test_unreachable_wall_is_refused_with_the_task_that_fails(talos: RobotModel) -> None:
