@@ -15,7 +15,9 @@ at its target (the axes asked for), each seat surface flat on its seat (3D: the 
 tilt of its normal, leaving where it sits on the seat free), frames asked to point up (2D: the tilt of their z
 axis), and the joints near a reference posture (small
 weight, it settles the redundancy). The step is applied with ``pin.integrate`` and the loop stops when
-every hard task (feet, hands, CoM) is met to ``tolerance``.
+every hard task (feet, hands, CoM) is met to ``tolerance``. When it has not by ``iterations`` (near the arms'
+straight singularity or the shoulders' limits its exact steps grow, get clipped and cycle), a
+Levenberg-Marquardt refinement on the hard tasks alone takes over from where it stopped (`_refine`).
 """
 
 from __future__ import annotations
@@ -229,6 +231,11 @@ def _hard_tasks(
     return jacs, errs, weights, residuals
 
 
+def _squared_error(weights: list[np.ndarray], errors: list[np.ndarray]) -> float:
+    """sum_k w_k . e_k^2 over the hard tasks."""
+    return float(sum(w @ e**2 for w, e in zip(weights, errors, strict=True)))
+
+
 def _refine(
     robot: RobotModel,
     targets: PostureTargets,
@@ -246,7 +253,7 @@ def _refine(
     model, data = robot.model, robot.model.createData()
     lower, upper = bounds
     jacs, errs, weights, residuals = _hard_tasks(model, data, q, targets, frame_ids)
-    cost = float(sum(w @ e**2 for w, e in zip(weights, errs, strict=True)))
+    cost = _squared_error(weights, errs)
     mu = 1e-3
     for _ in range(iterations):
         if max(residuals.values(), default=0.0) < tolerance or mu > 1e6:
@@ -262,7 +269,7 @@ def _refine(
         trial = pin.integrate(model, q, np.asarray(step))
         trial[7:] = np.clip(trial[7:], robot.position_lower, robot.position_upper)
         t_jacs, t_errs, t_weights, t_residuals = _hard_tasks(model, data, trial, targets, frame_ids)
-        t_cost = float(sum(w_ @ e**2 for w_, e in zip(t_weights, t_errs, strict=True)))
+        t_cost = _squared_error(t_weights, t_errs)
         if t_cost < cost:
             q, jacs, errs, weights, residuals, cost, mu = trial, t_jacs, t_errs, t_weights, t_residuals, t_cost, mu / 3
         else:

@@ -239,6 +239,7 @@ class PassivityWbc:
         self._zero_nv = np.zeros(robot.nv)
         self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._qp_limit_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._chain_mask_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._lifting: set[str] = set()  # contacts being released that have left (3)
         self._sole_names = {sole.name for sole in robot.spec.soles}
         self._cmp_limit = self.config.cmp_limit
@@ -276,10 +277,12 @@ class PassivityWbc:
             free = self._free_cache[active] = np.flatnonzero(~in_chain)
         return free
 
-    def _on_chains(self, free: np.ndarray) -> np.ndarray:
-        """A mask of the joints not in ``free`` (those on an active contact's chain)."""
-        mask = np.ones(self.robot.n_joints, bool)
-        mask[free] = False
+    def _on_chains(self, active: tuple[str, ...], free: np.ndarray) -> np.ndarray:
+        """A mask of the joints on an active contact's chain (not in ``free``), cached per contact set."""
+        mask = self._chain_mask_cache.get(active)
+        if mask is None:
+            mask = self._chain_mask_cache[active] = np.ones(self.robot.n_joints, bool)
+            mask[free] = False
         return mask
 
     def _qp_torque_limit(self, active: tuple[str, ...], free: np.ndarray) -> np.ndarray:
@@ -326,7 +329,8 @@ class PassivityWbc:
         contacts = list(self.contacts.values())
         kin = [terms.contacts[c.name] for c in contacts]
         n = robot.n_joints
-        free = self.free_joints(tuple(c.name for c in contacts))
+        names = tuple(c.name for c in contacts)
+        free = self.free_joints(names)
 
         # (3): commanded motion in Pinocchio's coordinates.
         staying = [k for c, k in zip(contacts, kin, strict=True) if c.name not in self._lifting]
@@ -376,7 +380,7 @@ class PassivityWbc:
             jprime,
             desired if limited is None else limited.wrench,
             tau0,
-            self._qp_torque_limit(tuple(c.name for c in contacts), free),
+            self._qp_torque_limit(names, free),
             t,
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
@@ -403,7 +407,7 @@ class PassivityWbc:
             releasing=tuple(c.name for c in contacts if c.releasing),
             free_joints=free,
             tau_clipped=float(np.max(change)) if tau.size else 0.0,
-            chain_clipped=float(np.max(change, initial=0.0, where=self._on_chains(free))) if tau.size else 0.0,
+            chain_clipped=float(np.max(change, initial=0.0, where=self._on_chains(names, free))) if tau.size else 0.0,
             timing=timing,
             cmp_limit=limited,
         )
