@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import scipy.linalg
 
-from upright.control.damped_least_squares import damped_lstsq
+from upright.control.damped_least_squares import THRESHOLD, damped_lstsq
 
 
 def test_equals_the_exact_least_squares_when_well_conditioned() -> None:
@@ -45,3 +48,18 @@ def test_gain_along_a_small_singular_value_is_the_closed_form_and_bounded() -> N
 def test_rejects_a_zero_threshold() -> None:
     with pytest.raises(ValueError, match="> 0"):
         damped_lstsq(np.eye(2), np.ones(2), threshold=0.0)
+
+
+def test_a_matrix_numpy_cannot_decompose_gets_a_bounded_solution() -> None:
+    """A 28 x 28 matrix of the CAM optimizer's map (8), captured from a randomized wall trial, on which numpy's
+    SVD (LAPACK gesdd) does not converge: the damped solution still comes (by gesvd) and solves the system as
+    the pseudo-inverse does above the threshold."""
+    data = np.load(Path(__file__).parent / "data" / "svd_gesdd_does_not_converge.npz")
+    a, b = data["a"], data["b"]
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.svd(a, full_matrices=False)
+    x = damped_lstsq(a, b)
+    assert np.all(np.isfinite(x))
+    u, s, vt = scipy.linalg.svd(a, full_matrices=False, lapack_driver="gesvd")
+    kept = s >= THRESHOLD
+    np.testing.assert_allclose(u[:, kept].T @ (a @ x), u[:, kept].T @ b, atol=1e-9)

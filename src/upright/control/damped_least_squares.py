@@ -23,6 +23,7 @@ push fell from 204 N to 145 N.
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 
 THRESHOLD = 0.004
 """Singular values below this are damped (the units of the matrix; (3)'s is in m/rad and 1)."""
@@ -34,7 +35,12 @@ def damped_lstsq(a: np.ndarray, b: np.ndarray, threshold: float = THRESHOLD, dam
     """The x of the module docstring for ``a x ~ b``; ``b`` may have several columns."""
     if threshold <= 0.0 or damping <= 0.0:
         raise ValueError("threshold and damping must be > 0")
-    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    try:
+        u, s, vt = np.linalg.svd(a, full_matrices=False)
+    except np.linalg.LinAlgError:
+        # LAPACK's divide-and-conquer (gesdd, numpy's) can fail to converge on a finite matrix (met once in a
+        # 28 x 28 CAM map of a randomized wall trial); the QR iteration (gesvd) is slower and converges.
+        u, s, vt = scipy.linalg.svd(a, full_matrices=False, lapack_driver="gesvd")
     lam2 = np.where(s < threshold, damping**2 * (1.0 - (s / threshold) ** 2), 0.0)
     gain = s / (s**2 + lam2)
     ub = u.T @ b
