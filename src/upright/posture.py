@@ -142,8 +142,9 @@ def solve_posture(
         hard_jac = np.vstack(jacs[:-1])
         hard_err = np.concatenate(errs[:-1])
         wp = targets.posture_weight
-        bu = np.concatenate([np.full(6, 1e30), upper - q[7:], hard_err])
-        bl = np.concatenate([np.full(6, -1e30), lower - q[7:], hard_err])
+        step_hi, step_lo = _step_bounds(q, lower, upper)
+        bu = np.concatenate([step_hi, hard_err])
+        bl = np.concatenate([step_lo, hard_err])
         sense = np.concatenate([np.zeros(robot.nv), np.full(len(hard_err), 5)]).astype(np.int32)
         hess = wp * posture_jac.T @ posture_jac + damping * np.eye(robot.nv)
         grad = -wp * posture_jac.T @ errs[-1]
@@ -175,7 +176,7 @@ def solve_posture(
             step *= 0.2 / norm
         q = pin.integrate(model, q, step)
         q[7:] = np.clip(q[7:], robot.position_lower, robot.position_upper)
-    q, residuals, converged = _refine(robot, targets, q, frame_ids, (lower, upper), iterations, tolerance)
+    q, residuals, converged = _refine(robot, data, targets, q, frame_ids, (lower, upper), iterations, tolerance)
     return PostureSolution(q, residuals, converged, iterations)
 
 
@@ -236,8 +237,14 @@ def _squared_error(weights: list[np.ndarray], errors: list[np.ndarray]) -> float
     return float(sum(w @ e**2 for w, e in zip(weights, errors, strict=True)))
 
 
+def _step_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(upper, lower) bounds of a step dq (nv): the base free, the joints kept in [lower, upper]."""
+    return np.concatenate([np.full(6, 1e30), upper - q[7:]]), np.concatenate([np.full(6, -1e30), lower - q[7:]])
+
+
 def _refine(
     robot: RobotModel,
+    data: pin.Data,
     targets: PostureTargets,
     q: np.ndarray,
     frame_ids: dict[str, int],
@@ -250,7 +257,7 @@ def _refine(
     not (and shrinks when it does). Near the arms' straight singularity the main loop's exact steps are large,
     get clipped and cycle; this converges there (and leaves the posture term behind, which is only a
     tie-breaker). Returns (q, residuals, converged)."""
-    model, data = robot.model, robot.model.createData()
+    model = robot.model
     lower, upper = bounds
     jacs, errs, weights, residuals = _hard_tasks(model, data, q, targets, frame_ids)
     cost = _squared_error(weights, errs)
@@ -261,9 +268,8 @@ def _refine(
         jac, err, w = np.vstack(jacs), np.concatenate(errs), np.concatenate(weights)
         hess = jac.T @ (w[:, None] * jac) + mu * np.eye(robot.nv)
         step, _, exitflag, _ = daqp.solve(
-            hess, -jac.T @ (w * err), np.zeros((0, robot.nv)),
-            np.concatenate([np.full(6, 1e30), upper - q[7:]]), np.concatenate([np.full(6, -1e30), lower - q[7:]]),
-        )  # fmt: skip
+            hess, -jac.T @ (w * err), np.zeros((0, robot.nv)), *_step_bounds(q, lower, upper)
+        )
         if exitflag != 1:
             break
         trial = pin.integrate(model, q, np.asarray(step))
