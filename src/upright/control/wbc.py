@@ -183,6 +183,17 @@ class WbcReference:
 
 
 @dataclass(frozen=True)
+class JointSplit:
+    """The joints for one set of active contacts: ``free`` (indices in no active contact's chain),
+    ``on_chain`` (mask of the others) and ``qp_limit``, the bound of (22) per joint (N m): tau_bar, or none
+    (1e30) on the free joints unless `WbcConfig.free_joint_torque_rows`."""
+
+    free: np.ndarray
+    on_chain: np.ndarray
+    qp_limit: np.ndarray
+
+
+@dataclass(frozen=True)
 class WbcResult:
     """One tick of the WBC, with what logs and plots need.
 
@@ -237,9 +248,7 @@ class PassivityWbc:
         self._rnea_data = robot.model.createData()
         self._rotations: dict[str, np.ndarray] = {}
         self._zero_nv = np.zeros(robot.nv)
-        self._free_cache: dict[tuple[str, ...], np.ndarray] = {}
-        self._qp_limit_cache: dict[tuple[str, ...], np.ndarray] = {}
-        self._chain_mask_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._split_cache: dict[tuple[str, ...], JointSplit] = {}
         self._lifting: set[str] = set()  # contacts being released that have left (3)
         self._sole_names = {sole.name for sole in robot.spec.soles}
         self._cmp_limit = self.config.cmp_limit
@@ -268,33 +277,21 @@ class PassivityWbc:
         return tuple(n for n, c in self.contacts.items() if not c.is_released(t))
 
     def free_joints(self, active: tuple[str, ...]) -> np.ndarray:
-        """Indices of the joints in no active contact's chain (cached per contact set)."""
-        free = self._free_cache.get(active)
-        if free is None:
-            in_chain = np.zeros(self.robot.n_joints, bool)
+        """Indices of the joints in no active contact's chain."""
+        return self._joint_split(active).free
+
+    def _joint_split(self, active: tuple[str, ...]) -> JointSplit:
+        """The `JointSplit` of this contact set (cached per contact set)."""
+        split = self._split_cache.get(active)
+        if split is None:
+            on_chain = np.zeros(self.robot.n_joints, bool)
             for name in active:
-                in_chain[self._chains[name]] = True
-            free = self._free_cache[active] = np.flatnonzero(~in_chain)
-        return free
-
-    def _on_chains(self, active: tuple[str, ...], free: np.ndarray) -> np.ndarray:
-        """A mask of the joints on an active contact's chain (not in ``free``), cached per contact set."""
-        mask = self._chain_mask_cache.get(active)
-        if mask is None:
-            mask = self._chain_mask_cache[active] = np.ones(self.robot.n_joints, bool)
-            mask[free] = False
-        return mask
-
-    def _qp_torque_limit(self, active: tuple[str, ...], free: np.ndarray) -> np.ndarray:
-        """The bound of (22) per joint for this contact set: tau_bar, none (1e30) on the free joints
-        unless ``free_joint_torque_rows`` (cached per contact set)."""
-        if self.config.free_joint_torque_rows:
-            return self.tau_limit
-        limit = self._qp_limit_cache.get(active)
-        if limit is None:
-            limit = self._qp_limit_cache[active] = self.tau_limit.copy()
-            limit[free] = 1e30  # DAQP reads bounds from 1e30 on as none
-        return limit
+                on_chain[self._chains[name]] = True
+            qp_limit = self.tau_limit
+            if not self.config.free_joint_torque_rows:
+                qp_limit = np.where(on_chain, self.tau_limit, 1e30)  # DAQP reads bounds from 1e30 on as none
+            split = self._split_cache[active] = JointSplit(np.flatnonzero(~on_chain), on_chain, qp_limit)
+        return split
 
     # -- contact set -------------------------------------------------------------------------------------
     def add_contact(self, contact: Contact) -> None:
@@ -330,7 +327,8 @@ class PassivityWbc:
         kin = [terms.contacts[c.name] for c in contacts]
         n = robot.n_joints
         names = tuple(c.name for c in contacts)
-        free = self.free_joints(names)
+        split = self._joint_split(names)
+        free = split.free
 
         # (3): commanded motion in Pinocchio's coordinates.
         staying = [k for c, k in zip(contacts, kin, strict=True) if c.name not in self._lifting]
@@ -380,7 +378,7 @@ class PassivityWbc:
             jprime,
             desired if limited is None else limited.wrench,
             tau0,
-            self._qp_torque_limit(names, free),
+            split.qp_limit,
             t,
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
@@ -407,7 +405,7 @@ class PassivityWbc:
             releasing=tuple(c.name for c in contacts if c.releasing),
             free_joints=free,
             tau_clipped=float(np.max(change)) if tau.size else 0.0,
-            chain_clipped=float(np.max(change, initial=0.0, where=self._on_chains(names, free))) if tau.size else 0.0,
+            chain_clipped=float(np.max(change, initial=0.0, where=split.on_chain)) if tau.size else 0.0,
             timing=timing,
             cmp_limit=limited,
         )
