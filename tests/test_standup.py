@@ -189,3 +189,22 @@ def test_an_arm_that_starts_near_straight_lets_go_after_extending(tmp_path: Path
         start = abs(log["q"][0, elbow] - spec.elbow_straight)
         assert start < np.radians(40.0)
         assert abs(log["q"][k, elbow] - spec.elbow_straight) == pytest.approx(0.7 * start, abs=np.radians(0.5))
+
+
+def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_path: Path) -> None:
+    """The wall with (16)-(17) as printed (the observer's VRP): the switch comes with the DCM beyond the shrunk
+    support (x_cor - x_off = 0.075 m on Talos), so tau_y^ref of (20) acts from the switch on, equal to
+    (xi_x - (x_cor - x_off)) w_c^z with the previous tick's QP force, and Talos still stands up."""
+    scenario = load_scenario("wall", ["strategy.switch_vrp_on_feet=false", "run.duration=3.2"])
+    result = run_scenario(scenario, tmp_path, video=False, plots=False)
+    assert result.metrics.success, result.metrics.failure_reason
+    log = result.log
+    k = int(np.argmax(log["phase"] == 2))
+    edge = 0.1 - 0.025
+    xi, tau = log["dcm_estimate"][:, 0], log["tau_y_ref"]
+    assert xi[k] > edge + 0.005
+    outside = np.flatnonzero((log["phase"] == 2) & (xi >= edge))
+    assert outside.size >= 5 and outside[0] == k
+    np.testing.assert_allclose(tau[outside], (xi[outside] - edge) * log["com_wrench"][outside - 1, 2], rtol=1e-9)
+    assert tau[outside].max() > 5.0  # N m
+    assert not tau[log["phase"] < 2].any()  # (19): zero in the push
