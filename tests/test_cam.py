@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from upright.control.balance import foot_contacts
-from upright.control.cam import CamOptimizer, CamReference, CamReferenceConfig
+from upright.control.cam import CamOptimizer, CamOptimizerConfig, CamReference, CamReferenceConfig
 from upright.control.contacts import ContactConfig
 from upright.control.wbc import PassivityWbc
 from upright.model import RobotModel
@@ -123,3 +123,46 @@ def test_an_adopted_waist_is_where_the_next_solve_starts(talos: RobotModel, stan
     sol = opt.solve(terms, active, free, arms[:0], np.zeros(3), np.zeros(3), rot, np.zeros(3), q[7:], zeros, dt)
     np.testing.assert_allclose(sol.base_rotation, pin.exp3(sol.base_angular_velocity * dt) @ pitched, atol=1e-12)
     assert np.linalg.norm(pin.log3(sol.base_rotation.T @ pitched)) < 0.01  # one step from the adopted waist
+
+
+def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, standing) -> None:
+    """With ``cam_weight`` w, (9) is a cost beside (10): the step solves (I + w Abar_a' Abar_a) x = x^d + w
+    Abar_a' (l_ref - Abar_u xdot_u) (no rate limit active), gives the posture law alone at w = 0, and its CAM
+    error shrinks toward the equality's as w grows."""
+    q, terms, free, active = standing
+    arms = _arms(talos)
+    rot = pin.Quaternion(q[3:7]).matrix()
+    rot_ref = pin.exp3(np.array([0.0, -0.05, 0.0])) @ rot  # the waist 3 degrees off its reference
+    com_vel = np.array([-0.3, 0.0, 0.1])
+    zeros = np.zeros(talos.n_joints)
+    l_ref = np.array([0.0, 1.5, 0.0])
+    joint_ref = q[7:].copy()
+    joint_ref[arms] += 0.05  # the arms off their reference too
+
+    def step(weight: float | None):
+        opt = CamOptimizer(
+            rot, q[7:], arms, talos.position_lower, talos.position_upper, CamOptimizerConfig(cam_weight=weight)
+        )
+        return opt.solve(terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3)
+
+    cfg = CamOptimizerConfig()
+    desired = np.concatenate(
+        [cfg.waist_gain * (rot @ pin.log3(rot.T @ rot_ref)), cfg.arm_gain * 0.05 * np.ones(len(arms))]
+    )
+    posture = step(0.0)
+    np.testing.assert_allclose(
+        np.concatenate([posture.base_angular_velocity, posture.arm_velocities]), desired, atol=1e-9
+    )
+    abar = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper).abar(terms, active, free)
+    cols = [3, 4, 5, *(6 + list(free).index(j) for j in arms)]
+    unchanged = [i for i in range(abar.shape[1]) if i not in cols]
+    task_ref = np.concatenate([com_vel, np.zeros(3), zeros[free]])
+    a_a, target = abar[:, cols], l_ref - abar[:, unchanged] @ task_ref[unchanged]
+    w = 0.1
+    closed = np.linalg.solve(np.eye(len(cols)) + w * a_a.T @ a_a, desired + w * a_a.T @ target)
+    assert np.abs(closed).max() < 3.0  # no rate limit active: the closed form is the QP's solution
+    mid = step(w)
+    np.testing.assert_allclose(np.concatenate([mid.base_angular_velocity, mid.arm_velocities]), closed, atol=1e-7)
+    residuals = [step(weight).equality_residual for weight in (0.0, 0.01, 0.1, 1.0, 100.0)]
+    assert all(a > b for a, b in zip(residuals, residuals[1:], strict=False))
+    assert residuals[-1] < 0.01 * residuals[0] and step(None).equality_residual < 1e-9

@@ -85,12 +85,22 @@ class CamReference:
 
 @dataclass(frozen=True)
 class CamOptimizerConfig:
-    """Posture gains K_p of (10) (1/s) and rate limits (rad/s) of the adjusted DoFs."""
+    """Posture gains K_p of (10) (1/s) and rate limits (rad/s) of the adjusted DoFs.
+
+    ``adjust_arms``: the arms whose hands have let go join the waist among the adjusted DoFs, as printed; false
+    leaves them on their planned way to the standing pose (the optimizer adjusts only the waist), beyond the
+    paper. The optimizer is kinematic: where the arms cannot execute its motion (Talos's shoulders at their
+    torque bound after the hands let go) the plan is a fiction and the arms held out load the waist joint.
+    ``cam_weight``: None keeps (9) as an equality, as printed. A weight w ((rad/s)^2 per (N m s)^2) makes (9)
+    a cost ``w ||Abar_a xdot_a - (l_c^ref - Abar_u xdot_u^ref)||^2`` beside the posture's (10), beyond the
+    paper: the waist and arms then return toward their reference also where (9) alone would fix them."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
     waist_rate_limit: float = 3.0
     arm_rate_limit: float = 3.0
+    cam_weight: float | None = None
+    adjust_arms: bool = True
 
 
 @dataclass(frozen=True)
@@ -187,11 +197,14 @@ class CamOptimizer:
         limit = np.concatenate([np.full(3, c.waist_rate_limit), np.full(len(arm_cols), c.arm_rate_limit)])
         bu = np.concatenate([limit, target])
         bl = np.concatenate([-limit, target])
-        sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
-        x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, bu, bl, sense)
-        relaxed = flag != 1
-        if relaxed:  # (9) and the rate limits conflict: weight (9) heavily instead
-            w = 1e4
+        if c.cam_weight is None:
+            sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
+            x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, bu, bl, sense)
+            relaxed = flag != 1
+        else:
+            relaxed = False
+        if relaxed or c.cam_weight is not None:  # (9) as a cost; heavily weighted when it conflicts with the limits
+            w = 1e4 if c.cam_weight is None else c.cam_weight
             x, _, flag, _ = daqp.solve(
                 np.eye(k) + w * a_a.T @ a_a, -desired - w * a_a.T @ target, np.zeros((0, k)), limit, -limit
             )

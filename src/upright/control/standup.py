@@ -337,8 +337,9 @@ class StandUp:
     def _optimize_cam(
         self, t: float, terms: ModelTerms, planned: WbcReference, l_ref: np.ndarray
     ) -> tuple[WbcReference, CamSolution]:
-        """II-C: the waist (from the start) and the arms whose hands have let go (after) induce l_c^ref; the
-        optimized trajectory replaces the planned one in the command. The optimizer gives positions and rates;
+        """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
+        `CamOptimizerConfig.adjust_arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
+        one in the command. The optimizer gives positions and rates;
         their acceleration feedforward is left at zero (differencing the QP's rates turns every change of
         regime of the CAM reference into a torque spike), so the WBC follows them by its impedance."""
         active = self.wbc.active_contact_names(t)
@@ -350,7 +351,7 @@ class StandUp:
             self.cam_optimizer.adopt_waist(terms.base_rotation)
         adjusted = []
         for hand in self._hands:
-            if hand not in active:
+            if hand not in active and self.config.cam.adjust_arms:
                 if hand not in self._adopted:  # the double-support problem starts where the arm is
                     self.cam_optimizer.adopt_arms(terms.q[7:], self._arm_joints[hand])
                     self._adopted.add(hand)

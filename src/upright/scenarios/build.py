@@ -87,6 +87,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
         cmp_limit=None if st.cmp_limit == "off" else CmpLimitConfig(st.cmp_max_offset, st.cmp_dcm_gain),
         cmp_limit_from=Phase.RISING if st.cmp_limit == "rising" else Phase.STANDING,
         use_cam=st.use_cam,
+        cam=s.cam.optimizer_config(),
     )
     return StandUp(robot, wbc, q0, config)
 

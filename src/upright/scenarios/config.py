@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from upright.control.cam import CamOptimizerConfig
 from upright.control.cmp import CmpLimitConfig
 from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
@@ -133,6 +134,32 @@ class StrategySection:
 
 
 @dataclass(frozen=True)
+class CamSection:
+    """The whole-body motion optimizer (see `upright.control.cam.CamOptimizerConfig`): the posture gains K_p
+    of (10) (1/s), the rate limits of the waist and arms (rad/s); ``weight``: negative keeps (9) an
+    equality, as printed; a weight >= 0 ((rad/s)^2 per (N m s)^2) makes it a cost beside (10), beyond the
+    paper; ``arms``: the arms join the waist in the optimizer once their hands let go, as printed (false: the
+    waist only, beyond the paper)."""
+
+    waist_gain: float = CamOptimizerConfig.waist_gain
+    arm_gain: float = CamOptimizerConfig.arm_gain
+    waist_rate_limit: float = CamOptimizerConfig.waist_rate_limit
+    arm_rate_limit: float = CamOptimizerConfig.arm_rate_limit
+    weight: float = -1.0
+    arms: bool = True
+
+    def optimizer_config(self) -> CamOptimizerConfig:
+        return CamOptimizerConfig(
+            self.waist_gain,
+            self.arm_gain,
+            self.waist_rate_limit,
+            self.arm_rate_limit,
+            None if self.weight < 0.0 else self.weight,
+            self.arms,
+        )
+
+
+@dataclass(frozen=True)
 class WbcSection:
     """The whole-body controller (see `upright.control.wbc.WbcConfig`). ``free_joint_torque_rows``: the wrench
     QP bounds every joint's torque by (22), as the paper; false bounds only the joints on an active contact's
@@ -194,6 +221,7 @@ class Scenario:
     contact: ContactSection = field(default_factory=ContactSection)
     strategy: StrategySection = field(default_factory=StrategySection)
     wbc: WbcSection = field(default_factory=WbcSection)
+    cam: CamSection = field(default_factory=CamSection)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorsSection = field(default_factory=SensorsSection)
     figures: FiguresSection = field(default_factory=FiguresSection)
@@ -241,6 +269,11 @@ class Scenario:
             ("strategy.seat_release_time", st.seat_release_time, 0.0, 1.0, False, False),
             ("strategy.cmp_max_offset", st.cmp_max_offset, 0.0, 1.0, False, False),
             ("strategy.cmp_dcm_gain", st.cmp_dcm_gain, 0.0, 10.0, False, False),
+            ("cam.waist_gain", self.cam.waist_gain, 0.0, 1000.0, False, False),
+            ("cam.arm_gain", self.cam.arm_gain, 0.0, 1000.0, False, False),
+            ("cam.waist_rate_limit", self.cam.waist_rate_limit, 0.0, 100.0, True, False),
+            ("cam.arm_rate_limit", self.cam.arm_rate_limit, 0.0, 100.0, True, False),
+            ("cam.weight", self.cam.weight, -1.0, 1e6, False, False),
             ("disturbance.push_duration", d.push_duration, 0.0, 10.0, False, False),
             ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
             *((f"disturbance.push_force[{k}]", f, -MAX_PUSH_FORCE, MAX_PUSH_FORCE, False, False)
