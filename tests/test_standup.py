@@ -208,3 +208,17 @@ def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_
     np.testing.assert_allclose(tau[outside], (xi[outside] - edge) * log["com_wrench"][outside - 1, 2], rtol=1e-9)
     assert tau[outside].max() > 5.0  # N m
     assert not tau[log["phase"] < 2].any()  # (19): zero in the push
+
+
+def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path: Path) -> None:
+    """After the hands let go, Talos's shoulders sit at their torque bound and cannot execute the arm motion of
+    the (kinematic) CAM optimizer: with the arms adjusted (the paper's set, `cam.arms = true`) the arms held
+    out overload the waist joint `torso_2`, which folds the trunk onto its 0.785 rad joint limit. The waist-only
+    optimizer with (9) weighted (the wall scenario's `[cam]`) keeps the trunk within 0.2 rad of upright."""
+    short = ["run.duration=1.3"]
+    joint = 7 + get_robot_spec("talos").actuated_joints.index("torso_2_joint")
+    paper = run_scenario(load_scenario("wall", [*short, "cam.arms=true", "cam.weight=-1"]), tmp_path / "p",
+                         video=False, plots=False)  # fmt: skip
+    shipped = run_scenario(load_scenario("wall", short), tmp_path / "s", video=False, plots=False)
+    assert paper.log["q"][:, joint].max() > 0.75
+    assert shipped.log["q"][:, joint].max() < 0.2
