@@ -185,12 +185,12 @@ class WbcReference:
 @dataclass(frozen=True)
 class JointSplit:
     """The joints for one set of active contacts: ``free`` (indices in no active contact's chain),
-    ``on_chain`` (mask of the others) and ``qp_limit``, the bound of (22) per joint (N m): tau_bar, or none
-    (1e30) on the free joints unless `WbcConfig.free_joint_torque_rows`."""
+    ``on_chain`` (mask of the others) and ``chain_limit``, tau_bar on the chains and none (1e30) on the free
+    joints: the bound of (22) per joint (N m) unless `WbcConfig.free_joint_torque_rows`."""
 
     free: np.ndarray
     on_chain: np.ndarray
-    qp_limit: np.ndarray
+    chain_limit: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -287,11 +287,14 @@ class PassivityWbc:
             on_chain = np.zeros(self.robot.n_joints, bool)
             for name in active:
                 on_chain[self._chains[name]] = True
-            qp_limit = self.tau_limit
-            if not self.config.free_joint_torque_rows:
-                qp_limit = np.where(on_chain, self.tau_limit, 1e30)  # DAQP reads bounds from 1e30 on as none
-            split = self._split_cache[active] = JointSplit(np.flatnonzero(~on_chain), on_chain, qp_limit)
+            chain_limit = np.where(on_chain, self.tau_limit, 1e30)  # DAQP reads bounds from 1e30 on as none
+            split = self._split_cache[active] = JointSplit(np.flatnonzero(~on_chain), on_chain, chain_limit)
         return split
+
+    def _qp_torque_limit(self, split: JointSplit) -> np.ndarray:
+        """The bound of (22) per joint (N m): tau_bar, or none on the free joints unless
+        ``free_joint_torque_rows``."""
+        return self.tau_limit if self.config.free_joint_torque_rows else split.chain_limit
 
     # -- contact set -------------------------------------------------------------------------------------
     def add_contact(self, contact: Contact) -> None:
@@ -378,7 +381,7 @@ class PassivityWbc:
             jprime,
             desired if limited is None else limited.wrench,
             tau0,
-            split.qp_limit,
+            self._qp_torque_limit(split),
             t,
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
