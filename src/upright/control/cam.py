@@ -83,6 +83,9 @@ class CamReference:
         return self.l_ref.copy(), self.tau_ref.copy()
 
 
+RELAXED_CAM_WEIGHT = 1e4  # (rad/s)^2 per (N m s)^2: (9) as a cost where its equality conflicts with the rate limits
+
+
 @dataclass(frozen=True)
 class CamOptimizerConfig:
     """Posture gains K_p of (10) (1/s) and rate limits (rad/s) of the adjusted DoFs.
@@ -195,16 +198,14 @@ class CamOptimizer:
         )
         k = len(adjusted)
         limit = np.concatenate([np.full(3, c.waist_rate_limit), np.full(len(arm_cols), c.arm_rate_limit)])
-        bu = np.concatenate([limit, target])
-        bl = np.concatenate([-limit, target])
-        if c.cam_weight is None:
+        relaxed = False
+        if c.cam_weight is None:  # (9) an equality beside the rate limits
             sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
-            x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, bu, bl, sense)
+            bounds = (np.concatenate([limit, target]), np.concatenate([-limit, target]))
+            x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, *bounds, sense)
             relaxed = flag != 1
-        else:
-            relaxed = False
-        if relaxed or c.cam_weight is not None:  # (9) as a cost; heavily weighted when it conflicts with the limits
-            w = 1e4 if c.cam_weight is None else c.cam_weight
+        if c.cam_weight is not None or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
+            w = RELAXED_CAM_WEIGHT if relaxed else c.cam_weight
             x, _, flag, _ = daqp.solve(
                 np.eye(k) + w * a_a.T @ a_a, -desired - w * a_a.T @ target, np.zeros((0, k)), limit, -limit
             )

@@ -339,9 +339,9 @@ class StandUp:
     ) -> tuple[WbcReference, CamSolution]:
         """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
         `CamOptimizerConfig.adjust_arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
-        one in the command. The optimizer gives positions and rates;
-        their acceleration feedforward is left at zero (differencing the QP's rates turns every change of
-        regime of the CAM reference into a torque spike), so the WBC follows them by its impedance."""
+        one in the command. The optimizer gives positions and rates; their acceleration feedforward is left at
+        zero (differencing the QP's rates turns every change of regime of the CAM reference into a torque
+        spike), so the WBC follows them by its impedance."""
         active = self.wbc.active_contact_names(t)
         free = self.wbc.free_joints(active)
         if planned.free_base:

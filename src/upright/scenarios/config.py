@@ -150,12 +150,12 @@ class CamSection:
 
     def optimizer_config(self) -> CamOptimizerConfig:
         return CamOptimizerConfig(
-            self.waist_gain,
-            self.arm_gain,
-            self.waist_rate_limit,
-            self.arm_rate_limit,
-            None if self.weight < 0.0 else self.weight,
-            self.arms,
+            waist_gain=self.waist_gain,
+            arm_gain=self.arm_gain,
+            waist_rate_limit=self.waist_rate_limit,
+            arm_rate_limit=self.arm_rate_limit,
+            cam_weight=None if self.weight < 0.0 else self.weight,
+            adjust_arms=self.arms,
         )
 
 
