@@ -1,5 +1,7 @@
-"""The controller's speed-ups (session 10) changed no motion: 1 s of each shipped scenario against the logs the
-code before them recorded (commit d5f9b09, every 20th tick), with the same library versions."""
+"""Talos's motion is unchanged by refactorings and speed-ups: 1 s of each of Talos's shipped scenarios against the
+logs recorded by commit 0080001 (every 20th tick) with the library versions it names. (Those logs were first
+recorded under MuJoCo 4.0.1 by d5f9b09, before session 10's speed-ups, and matched them; under MuJoCo 4.1.0 the
+chair's run differs from 4.0.1's by 5 mm in 1 s, so they were recorded again, by 0080001.)"""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from upright.control.wbc import WbcConfig
+from upright.control.wbc import WbcConfig, joint_impedance
 from upright.model import RobotModel
 from upright.scenarios import load_scenario
 from upright.scenarios.config import ScenarioError, WbcSection
@@ -62,3 +62,51 @@ def test_a_changed_gain_changes_the_run(tmp_path: Path) -> None:
 def test_a_gain_out_of_range_names_its_key() -> None:
     with pytest.raises(ScenarioError, match=r"wbc.torque_limit_fraction must be in \(0, 1\], got 1.5"):
         load_scenario("wall", ["wbc.torque_limit_fraction=1.5"])
+
+
+def test_a_joint_s_inertia_is_twice_the_kinetic_energy_of_its_unit_velocity(robot: RobotModel) -> None:
+    """Against Pinocchio's kinetic energy (forward kinematics and body velocities, not crba) of each joint
+    moving alone at 1 rad/s (its rotor's energy, of the model's armature, included)."""
+    import pinocchio as pin
+
+    q, data = robot.standing_configuration(), robot.model.createData()
+    for i in range(robot.n_joints):
+        v = np.zeros(robot.nv)
+        v[6 + i] = 1.0
+        energy = pin.computeKineticEnergy(robot.model, data, q, v)
+        assert robot.joint_inertia[i] == pytest.approx(2.0 * energy, rel=1e-9)
+
+
+def test_the_joint_impedance_is_bounded_on_each_joint_s_inertia(robot: RobotModel) -> None:
+    """Every joint within the bounds (frequency, damping ratio) and, where a bound binds, at it."""
+    config = WbcConfig()
+    kf, df = joint_impedance(config, robot.effort_limit, robot.joint_inertia)
+    inertia, effort = robot.joint_inertia, robot.effort_limit
+    frequency, ratio = np.sqrt(kf / inertia), df / (2.0 * np.sqrt(kf * inertia))
+    assert frequency.max() <= config.joint_max_frequency * (1 + 1e-12)
+    assert ratio.max() <= config.joint_max_damping_ratio * (1 + 1e-12)
+    stiff = config.joint_stiffness_per_effort * effort > inertia * config.joint_max_frequency**2
+    np.testing.assert_allclose(frequency[stiff], config.joint_max_frequency, rtol=1e-12)
+    np.testing.assert_allclose(kf[~stiff], config.joint_stiffness_per_effort * effort[~stiff], rtol=1e-12)
+
+
+def test_talos_s_free_joints_keep_their_effort_scaled_gains(talos: RobotModel) -> None:
+    """The waist and arms (the joints that are ever free on Talos) lie below both bounds; unbounded, every
+    joint has its effort-scaled gains."""
+    names = [talos.model.names[j] for j in range(2, talos.model.njoints)]
+    upper = np.array([not name.startswith("leg_") for name in names])
+    config = WbcConfig()
+    kf, df = joint_impedance(config, talos.effort_limit, talos.joint_inertia)
+    np.testing.assert_allclose(kf[upper], config.joint_stiffness_per_effort * talos.effort_limit[upper], rtol=1e-12)
+    np.testing.assert_allclose(df[upper], config.joint_damping_per_effort * talos.effort_limit[upper], rtol=1e-12)
+    unbounded = WbcConfig(joint_max_frequency=math.inf, joint_max_damping_ratio=math.inf)
+    kf, df = joint_impedance(unbounded, talos.effort_limit, talos.joint_inertia)
+    np.testing.assert_allclose(df, config.joint_damping_per_effort * talos.effort_limit, rtol=1e-12)
+
+
+def test_g1_stands_up_under_8_ms_of_delay(tmp_path: Path) -> None:
+    """With the effort-scaled gains alone (``wbc.joint_max_frequency=1e9``), G1's wrist roll's damper is
+    unstable under this delay (D tau / I = 2.9 > pi/2): the arms shake and the robot falls at 2.9 s."""
+    scenario = load_scenario("g1-wall", ["sensors.delay_ticks=8"])
+    metrics = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
+    assert metrics.success and metrics.events.settled is not None and metrics.events.settled < 1.0

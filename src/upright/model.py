@@ -404,6 +404,12 @@ class RobotModel:
         return float(np.trace(data.Ig.inertia)) / 3.0
 
     @cached_property
+    def joint_inertia(self) -> FloatArray:
+        """Each joint's own inertia (kg m^2, n): the diagonal of M at the standing pose, armature included, the
+        inertia a joint moves with the rest of the robot held (what the free joints' impedance is bounded on)."""
+        return np.diag(self.mass_matrix(self.standing_configuration()))[6:].copy()
+
+    @cached_property
     def standing_com_height(self) -> float:
         """The CoM's height (m) above the soles at the standing pose: what the final height of (18), the fall
         criteria, the video's framing and the scaled wall leans of `upright check-robot` measure against."""

@@ -134,6 +134,15 @@ class WbcConfig:
         base_damping: B_b (N m s/rad), world axes.
         joint_stiffness_per_effort: K_f,i = this x effort limit_i (1/rad).
         joint_damping_per_effort: D_f,i = this x effort limit_i (s/rad).
+        joint_max_frequency: the largest natural frequency (rad/s) of a joint's impedance on its own
+            inertia I_i (`RobotModel.joint_inertia`): K_f,i is at most I_i w^2. With a measurement delay tau a
+            joint loop of bandwidth w loses w tau of phase; 30 rad/s keeps that under 0.3 rad at 10 ms.
+        joint_max_damping_ratio: the largest damping ratio of the same: D_f,i is at most
+            2 zeta sqrt(K_f,i I_i). ``math.inf`` for either: no such bound. The two bounds scale the free
+            joints' impedance to their inertia where the effort-scaled gains would make a light joint stiff and
+            over-damped (Unitree G1's 25 N m wrist roll on 0.01 kg m^2: 98 rad/s and zeta 1.8, whose damper
+            alone is unstable under 8 ms of delay, as D tau / I = 2.9 > pi/2). Talos's free joints (waist,
+            arms: 8-20 rad/s, zeta 0.15-0.37) are below both, so its gains are as before.
         torque_limit_fraction: tau_bar as a fraction of the URDF effort limits; the paper uses 75 %.
         release_time: default duration (s) of a contact's release ramp.
         qp: weights of the wrench QP.
@@ -157,6 +166,8 @@ class WbcConfig:
     base_damping: tuple[float, float, float] = (40.0, 40.0, 40.0)
     joint_stiffness_per_effort: float = 4.0
     joint_damping_per_effort: float = 0.15
+    joint_max_frequency: float = 30.0
+    joint_max_damping_ratio: float = 1.0
     torque_limit_fraction: float = 0.75
     release_time: float = 0.2
     qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
@@ -167,8 +178,19 @@ class WbcConfig:
         gains = (*self.com_stiffness, *self.com_damping, *self.base_stiffness, *self.base_damping)
         if min(gains) < 0.0 or self.joint_stiffness_per_effort < 0.0 or self.joint_damping_per_effort < 0.0:
             raise WbcError("WBC gains must be >= 0")
+        if not (self.joint_max_frequency > 0.0 and self.joint_max_damping_ratio > 0.0):
+            raise WbcError("joint_max_frequency and joint_max_damping_ratio must be > 0 (inf: no bound)")
         if not (0.0 < self.torque_limit_fraction <= 1.0):
             raise WbcError("torque_limit_fraction must be in (0, 1]")
+
+
+def joint_impedance(config: WbcConfig, effort: np.ndarray, inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K_f and D_f (N m/rad, N m s/rad per joint) of the free joints' impedance: scaled by the effort limits,
+    bounded on each joint's inertia ``inertia`` (kg m^2) by `WbcConfig.joint_max_frequency` and
+    `WbcConfig.joint_max_damping_ratio`."""
+    stiffness = np.minimum(config.joint_stiffness_per_effort * effort, inertia * config.joint_max_frequency**2)
+    bound = 2.0 * config.joint_max_damping_ratio * np.sqrt(stiffness * inertia)
+    return stiffness, np.minimum(config.joint_damping_per_effort * effort, bound)
 
 
 @dataclass(frozen=True)
@@ -318,8 +340,7 @@ class PassivityWbc:
         self.robot = robot
         self.config = config or WbcConfig()
         c = self.config
-        self.kf = c.joint_stiffness_per_effort * robot.effort_limit
-        self.df = c.joint_damping_per_effort * robot.effort_limit
+        self.kf, self.df = joint_impedance(c, robot.effort_limit, robot.joint_inertia)
         self.tau_limit = c.torque_limit_fraction * robot.effort_limit  # also the caches that derive from it
         self.qp = WrenchDistribution(c.qp)
         self.contacts: dict[str, Contact] = {}

@@ -200,7 +200,9 @@ class WbcSection:
     principal moment of the robot's composite inertia about its CoM at the standing pose: Sigma_b = I w_b^2,
     B_b = 2 zeta_b I w_b. The defaults are Talos's tuned gains (1500 N/m, 300 N s/m, 400 N m/rad, 40 N m s/rad)
     so expressed. The free joints' impedance scales with each joint's effort limit
-    (``joint_stiffness_per_effort``, 1/rad; ``joint_damping_per_effort``, s/rad); ``torque_limit_fraction`` is
+    (``joint_stiffness_per_effort``, 1/rad; ``joint_damping_per_effort``, s/rad), bounded on each joint's own
+    inertia by a natural frequency ``joint_max_frequency`` (rad/s) and a damping ratio ``joint_max_damping_ratio``
+    (a very large value, e.g. 1e9, lifts a bound; see `WbcConfig`); ``torque_limit_fraction`` is
     tau-bar of (22) as a fraction of the URDF effort limits (the paper: 0.75). ``free_joint_torque_rows``: the
     wrench QP bounds every joint's torque by (22), as the paper; false bounds only the joints on an active
     contact's chain and clips the free ones (waist, arms that have let go, head) after (7), beyond the paper."""
@@ -211,6 +213,8 @@ class WbcSection:
     base_damping_ratio: float = _damping_ratio(_TUNED.base_damping[0], _TUNED.base_stiffness[0], _TUNED_INERTIA)
     joint_stiffness_per_effort: float = _TUNED.joint_stiffness_per_effort
     joint_damping_per_effort: float = _TUNED.joint_damping_per_effort
+    joint_max_frequency: float = _TUNED.joint_max_frequency
+    joint_max_damping_ratio: float = _TUNED.joint_max_damping_ratio
     torque_limit_fraction: float = _TUNED.torque_limit_fraction
     free_joint_torque_rows: bool = _TUNED.free_joint_torque_rows
 
@@ -224,6 +228,8 @@ class WbcSection:
             base_damping=(2.0 * zb * inertia * wb,) * 3,
             joint_stiffness_per_effort=self.joint_stiffness_per_effort,
             joint_damping_per_effort=self.joint_damping_per_effort,
+            joint_max_frequency=self.joint_max_frequency,
+            joint_max_damping_ratio=self.joint_max_damping_ratio,
             torque_limit_fraction=self.torque_limit_fraction,
             free_joint_torque_rows=self.free_joint_torque_rows,
         )
@@ -364,6 +370,8 @@ class Scenario:
             ("wbc.base_damping_ratio", self.wbc.base_damping_ratio, 0.0, 10.0, False, False),
             ("wbc.joint_stiffness_per_effort", self.wbc.joint_stiffness_per_effort, 0.0, 1000.0, False, False),
             ("wbc.joint_damping_per_effort", self.wbc.joint_damping_per_effort, 0.0, 100.0, False, False),
+            ("wbc.joint_max_frequency", self.wbc.joint_max_frequency, 0.0, math.inf, True, False),
+            ("wbc.joint_max_damping_ratio", self.wbc.joint_max_damping_ratio, 0.0, math.inf, True, False),
             ("wbc.torque_limit_fraction", self.wbc.torque_limit_fraction, 0.0, 1.0, True, False),
             ("disturbance.push_duration", d.push_duration, 0.0, 10.0, False, False),
             ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
