@@ -67,11 +67,12 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
     [
         ("initial.hand_x=0.0", r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)"),
         ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
-        # The sitting posture's shoulders are at their limit already: a higher seat cannot be reached, and the
-        # refusal names the joints that the solver left at their limits.
+        # The sitting posture's arms are at their limits already: a higher seat cannot be reached, and the
+        # refusal names the joints that the solver left at their limits (which of the arms' joints depends on
+        # the floating-point path of the solver: arm_left_1 on one machine, arm_left_4 and arm_right_1 on another).
         (
             "scene.seat_height=0.36",
-            r"no sitting posture .* misses its target by .*at their joint limits: arm_left_1_joint",
+            r"no sitting posture .* misses its target by .*at their joint limits: .*arm_(left|right)_\d_joint",
         ),
     ],
 )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 
 import mujoco
@@ -155,3 +156,29 @@ def test_link_perturbation_is_seeded_bounded_and_per_link(talos: RobotModel) -> 
     assert abs(m1.body_mass.sum() / m0.body_mass.sum() - 1.0) < 0.05
     with pytest.raises(SimulationError, match="link_mass_spread"):
         PhysicsConfig(link_mass_spread=1.0)
+
+
+SHANKS = {"talos": ("leg_left_4_link", "leg_right_4_link"), "g1": ("left_knee_link", "right_knee_link")}
+
+
+def test_capsule_links_get_the_capsule_of_their_box(robot: RobotModel) -> None:
+    """Each robot's shanks as `RobotSpec.collision_capsule_links`: the capsule spans the fitted box's length
+    along its long axis, and its rounded ends leave out the box's corners (G1's shank box's corners reach the
+    floor as the shank tilts forward from a sitting pose)."""
+    links = SHANKS[robot.spec.name]
+    capsuled = RobotModel(dataclasses.replace(robot.spec, collision_capsule_links=links), with_geometry=True)
+    boxes = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("floor")))
+    capsules = mujoco.MjModel.from_xml_string(build_mjcf(capsuled, scene_config("floor")))
+    assert capsules.ngeom == boxes.ngeom
+    changed = [g for g in range(boxes.ngeom) if capsules.geom_type[g] != boxes.geom_type[g]]
+    assert len(changed) == len(links)
+    for g in changed:
+        c, b = capsules.geom(g), boxes.geom(g)
+        assert c.type[0] == mujoco.mjtGeom.mjGEOM_CAPSULE and b.type[0] == mujoco.mjtGeom.mjGEOM_BOX
+        assert capsules.body(c.bodyid[0]).name in links
+        np.testing.assert_allclose(c.pos, b.pos, atol=1e-9)
+        radius, half_length = c.size[:2]
+        assert radius + half_length == pytest.approx(b.size.max(), rel=1e-6)  # the box's length
+        corner = b.size  # a corner of the box, in the shared principal frame (the capsule along z)
+        axial = max(abs(corner[2]) - half_length, 0.0)
+        assert np.hypot(np.hypot(corner[0], corner[1]), axial) > radius  # outside the capsule

@@ -59,7 +59,9 @@ def test_chair_sit_puts_the_thighs_flat_on_the_seat_and_the_forearms_vertical(ta
     for hand, target in zip(talos_sitting.spec.hands, hands, strict=True):
         placement = talos_sitting.frame_placement(q, hand.name)
         np.testing.assert_allclose(placement.translation, target, atol=1e-6)
-        np.testing.assert_allclose(placement.rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-6)  # forearm vertical
+        wrist = talos_sitting.frame_placement(q, hand.parent_link).translation
+        np.testing.assert_allclose(wrist[:2], target[:2], atol=1e-6)  # the forearm vertical: its wrist above it
+        assert wrist[2] > target[2]
     q0 = talos_sitting.standing_configuration()
     for sole in talos_sitting.spec.soles:
         np.testing.assert_allclose(

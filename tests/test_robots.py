@@ -77,3 +77,14 @@ def test_spec_joint_that_is_not_in_the_urdf_is_named() -> None:
 def test_sole_ranges_are_checked() -> None:
     with pytest.raises(RobotSpecError, match="min < max"):
         SoleSpec("foot", "link", (0, 0, 0), x_range=(0.1, -0.1), y_range=(-0.05, 0.05))
+
+
+def test_a_contact_on_the_base_has_no_limb_and_a_thigh_its_leg() -> None:
+    pelvis = SoleSpec(
+        name="pelvis_seat", parent_link="pelvis", offset=(0.0, 0.0, -0.16), x_range=(-0.06, 0.06), y_range=(-0.06, 0.06)
+    )
+    g1 = RobotModel(dataclasses.replace(get_robot_spec("g1"), seat=(pelvis,)), with_seat=True)
+    assert g1.limb_joints("pelvis_seat").size == 0
+    talos = RobotModel(get_robot_spec("talos"), with_seat=True)
+    names = [talos.joint_names[j] for j in talos.limb_joints("left_thigh")]
+    assert names == ["leg_left_1_joint", "leg_left_2_joint", "leg_left_3_joint"]

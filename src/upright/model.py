@@ -387,10 +387,11 @@ class RobotModel:
 
     def limb_joints(self, contact: str) -> FloatArray:
         """Joint indices between the base and a contact, within the joint group of the joint that carries it
-        (a leg for a sole or a thigh, an arm for a hand), from the base outward."""
+        (a leg for a sole or a thigh, an arm for a hand), from the base outward; none for a contact on the base
+        (a pelvis on a seat)."""
         model = self.model
         parent = model.frames[model.getFrameId(contact)].parentJoint
-        limb = next(set(g) for g in self.spec.joint_groups.values() if model.names[parent] in g)
+        limb = next((set(g) for g in self.spec.joint_groups.values() if model.names[parent] in g), set())
         return np.array(
             [self.joint_index(model.names[j]) for j in model.supports[parent] if model.names[j] in limb], int
         )

@@ -33,6 +33,7 @@ from upright.errors import UprightError
 from upright.model import RobotModel
 
 UP = np.array([0.0, 0.0, 1.0])
+_Z = UP  # a frame's own z axis, in the frame
 LIMIT_MARGIN = 0.02  # rad kept from each joint limit
 LSQ_DAMPING = 1e-4  # Levenberg-Marquardt damping of the least-squares step on dependent rows
 DAQP_DEPENDENT_ROWS = -6  # DAQP's exit flag for linearly dependent equality constraints
@@ -77,8 +78,8 @@ class PostureTargets:
         soles: sole name -> placement of its sole frame.
         hands: hand name -> position of its contact point (the sphere centre).
         seated: seat surface name -> the seat plane its frame must lie on, its normal along the plane's.
-        vertical: frames whose z axis must point straight up (e.g. a hand pushing straight down on an armrest
-            along its forearm).
+        vertical: frame name -> an axis of that frame (unit, in the frame) that must point straight up (e.g. a
+            hand's `HandSpec.wrist_axis`: the hand pushes straight down on an armrest along its forearm).
         com: CoM target; ``com_axes`` says which of its components are imposed.
         com_axes: indices of the imposed CoM axes, e.g. (0, 1) for the horizontal position only.
         posture: reference configuration for the joints (nq); the regularization pulls toward it.
@@ -88,7 +89,7 @@ class PostureTargets:
     soles: dict[str, pin.SE3]
     hands: dict[str, np.ndarray] = field(default_factory=dict)
     seated: dict[str, SeatPlane] = field(default_factory=dict)
-    vertical: tuple[str, ...] = ()
+    vertical: dict[str, np.ndarray] = field(default_factory=dict)
     com: np.ndarray | None = None
     com_axes: tuple[int, ...] = (0, 1)
     posture: np.ndarray | None = None
@@ -203,8 +204,8 @@ def _hard_tasks(
         errs.append(err)
         weights.append(np.ones(3))
         residuals[name] = float(np.linalg.norm(err))
-    aligned = {name: (plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
-    aligned.update({name: (UP, np.eye(3)[:2]) for name in targets.vertical})
+    aligned = {name: (_Z, plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
+    aligned.update({name: (axis, UP, np.eye(3)[:2]) for name, axis in targets.vertical.items()})
     for name, plane in targets.seated.items():
         fid = frame_ids[name]
         err = np.array([plane.offset - plane.normal @ data.oMf[fid].translation])
@@ -213,9 +214,9 @@ def _hard_tasks(
         errs.append(err)
         weights.append(np.ones(1))
         residuals[name] = float(abs(err[0]))
-    for name, (normal, tangents) in aligned.items():
+    for name, (axis, normal, tangents) in aligned.items():
         fid = frame_ids[name]
-        tilt = np.cross(data.oMf[fid].rotation[:, 2], normal)  # the rotation (world) that turns its z to normal
+        tilt = np.cross(data.oMf[fid].rotation @ axis, normal)  # the rotation (world) that turns its axis to normal
         jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:]
         jacs.append(tangents @ jac)
         errs.append(tangents @ tilt)
@@ -334,12 +335,14 @@ def chair_sit_posture(
     hand_positions: tuple[np.ndarray, np.ndarray] | None = None,
     seat_tilt: float = 0.0,
     seat_front: float = 0.0,
+    forearms_vertical: bool = True,
 ) -> PostureSolution:
     """Feet where they stand, the seat surfaces (`RobotSpec.seat`, the backs of the thighs) flat on a seat whose
     top is at ``seat_height`` (m) at its front edge x = ``seat_front`` (m) and tilted forward by ``seat_tilt``
     (rad, front edge lower), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
-    contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical so that the
-    hand pushes straight down along it (and the wrist stays clear of the armrest). Raises `PostureError` when the
+    contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical (unless
+    ``forearms_vertical`` is false) so that the hand pushes straight down along it (and the wrist stays clear
+    of the armrest). Raises `PostureError` when the
     targets cannot be met."""
     if not robot.spec.seat or robot.spec.seat[0].name not in robot.contact_specs:
         raise PostureError(
@@ -354,7 +357,7 @@ def chair_sit_posture(
     targets = PostureTargets(
         soles=soles,
         hands=hands,
-        vertical=tuple(hands),
+        vertical={h.name: np.array(h.wrist_axis) for h in robot.spec.hands if h.name in hands and forearms_vertical},
         seated={s.name: SeatPlane.tilted(seat_height, seat_tilt, seat_front) for s in robot.spec.seat},
         com=np.array([com_x, 0.0, 0.0]),
         posture=guess,

@@ -12,6 +12,7 @@ Units: metres, radians.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,6 +92,18 @@ class HandSpec:
     def __post_init__(self) -> None:
         if self.radius <= 0.0:
             raise RobotSpecError(f"hand {self.name!r}: radius must be positive")
+        if math.hypot(*self.offset) < 1e-3:
+            raise RobotSpecError(
+                f"hand {self.name!r}: the offset must put the point on the forearm axis, beyond the wrist"
+            )
+
+    @property
+    def wrist_axis(self) -> tuple[float, float, float]:
+        """The forearm's axis at the hand, in the hand's frame (the parent link's axes): the unit vector from the
+        contact point back to ``parent_link``'s origin. A hand pushing straight down along its forearm has it
+        pointing up."""
+        norm = math.hypot(*self.offset)
+        return (-self.offset[0] / norm, -self.offset[1] / norm, -self.offset[2] / norm)
 
 
 @dataclass(frozen=True)
@@ -119,6 +132,9 @@ class RobotSpec:
         armature: rotor inertia reflected to every actuated joint (kg m^2), used by both models alike.
         collision_skip_links: links that get no collision geometry in MuJoCo (besides those replaced by the
             soles and hands), e.g. tiny sensor links.
+        collision_capsule_links: links whose collision meshes MuJoCo replaces by the capsule it fits to their
+            bounding box rather than by the box itself: long links (a shank) whose box's corners reach far
+            beyond the mesh, into the floor as the shank tilts.
     """
 
     name: str
@@ -137,6 +153,7 @@ class RobotSpec:
     sitting_pose: Mapping[str, float] = field(default_factory=dict)
     armature: float = 0.0
     collision_skip_links: tuple[str, ...] = ()
+    collision_capsule_links: tuple[str, ...] = ()
 
     @property
     def actuated_joints(self) -> tuple[str, ...]:

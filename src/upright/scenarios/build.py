@@ -151,6 +151,7 @@ def _posture(robot: RobotModel, s: Scenario, scene: SceneConfig, hand_x: float) 
                 seat_front=c.seat_front,
                 com_x=i.com_x,
                 hand_positions=hands,
+                forearms_vertical=i.forearms_vertical,
             )
         return wall_lean_posture(
             robot,

@@ -84,13 +84,16 @@ class InitialSection:
     ``hand_spacing`` apart along y, on the wall at ``hand_height``, or on the chair's armrests at x =
     ``hand_x`` (the height is then the armrests'). On a chair, when no posture reaches or holds the hands at
     ``hand_x``, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
-    steps, nearest first (0: only ``hand_x``); the run says where they went."""
+    steps, nearest first (0: only ``hand_x``); the run says where they went. ``forearms_vertical``: on the
+    armrests, each forearm points straight down to its hand (Talos's: the push goes along it); false leaves
+    the forearms' direction to the posture (G1's short arms reach a 0.4 m armrest only so)."""
 
     com_x: float = 0.2
     hand_height: float = 1.1
     hand_spacing: float = 0.6
     hand_x: float = -0.2
     hand_x_search: float = 0.12
+    forearms_vertical: bool = True
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,8 @@ What is simulated, and nothing else:
   velocity servo, no equality constraint, no weld;
 - collision primitives only: one box per foot sole matching the spec's rectangle (its bottom face is the
   sole plane), one sphere per hand contact point, and on every other link the URDF's collision shapes, meshes
-  replaced by the box MuJoCo fits to their bounding box (``fitaabb``). Robot geoms collide with the
+  replaced by the box MuJoCo fits to their bounding box (``fitaabb``; a capsule for the spec's
+  ``collision_capsule_links``). Robot geoms collide with the
   environment, never with each other (self-collision off: with the URDF's meshes the robot locks on itself);
 - visual meshes from the URDF, which never collide and carry no mass.
 
@@ -394,7 +395,9 @@ class MjcfBuilder:
         kind = type(shape).__name__
         parent = self._bodies[obj.parentJoint]
         if kind.startswith("BVHModel"):
-            geom = self._robot_geom(parent, f"col_{obj.name}", type="box", mesh=self._mesh(obj))
+            link = self.robot.model.frames[obj.parentFrame].name
+            fitted = "capsule" if link in self.robot.spec.collision_capsule_links else "box"
+            geom = self._robot_geom(parent, f"col_{obj.name}", type=fitted, mesh=self._mesh(obj))
         elif kind == "Box":
             geom = self._robot_geom(parent, f"col_{obj.name}", type="box", size=_fmt(shape.halfSide))
         elif kind == "Sphere":
