@@ -110,3 +110,12 @@ def test_g1_stands_up_under_8_ms_of_delay(tmp_path: Path) -> None:
     scenario = load_scenario("g1-wall", ["sensors.delay_ticks=8"])
     metrics = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
     assert metrics.success and metrics.events.settled is not None and metrics.events.settled < 1.0
+
+
+def test_g1_stands_up_under_10_ms_of_delay_with_its_scenario_s_base_damping(tmp_path: Path) -> None:
+    """The wide profile's longest delay. With Talos's base damping ratio (0.30, ``wbc.base_damping_ratio``)
+    G1's hips chatter at 24 Hz and a knee touches the wall at 2.9 s; the G1 scenarios' 0.2 holds."""
+    scenario = load_scenario("g1-wall", ["sensors.delay_ticks=10"])
+    assert scenario.wbc.base_damping_ratio == pytest.approx(0.2)
+    metrics = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
+    assert metrics.success and metrics.events.settled is not None and metrics.events.settled < 1.0
