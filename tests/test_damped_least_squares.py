@@ -67,12 +67,21 @@ def test_rejects_a_zero_threshold() -> None:
         damped_lstsq(np.eye(2), np.ones(2), threshold=0.0)
 
 
-def test_a_matrix_numpy_cannot_decompose_gets_a_bounded_solution() -> None:
+def test_a_matrix_numpy_cannot_decompose_gets_a_bounded_solution(monkeypatch: pytest.MonkeyPatch) -> None:
     """A 28 x 28 matrix of the CAM optimizer's map (8), captured from a randomized wall trial, on which numpy's
-    SVD (LAPACK gesdd) does not converge: the damped solution still comes (by gesvd) and solves the system as
-    the pseudo-inverse does above the threshold."""
+    SVD (LAPACK gesdd) did not converge (on an Intel machine; on an AMD EPYC one it converges, so the failure is
+    also forced here): the damped solution still comes (by gesvd) and solves the system as the pseudo-inverse
+    does above the threshold."""
     data = np.load(Path(__file__).parent / "data" / "svd_gesdd_does_not_converge.npz")
     a, b = data["a"], data["b"]
+    gesdd = np.linalg.svd
+
+    def failing(m: np.ndarray, *args: object, **kwargs: object) -> object:
+        if m.shape == a.shape and np.array_equal(m, a):
+            raise np.linalg.LinAlgError("SVD did not converge")
+        return gesdd(m, *args, **kwargs)
+
+    monkeypatch.setattr(np.linalg, "svd", failing)
     with pytest.raises(np.linalg.LinAlgError):
         np.linalg.svd(a, full_matrices=False)
     x = svd_damped_lstsq(a, b)
