@@ -39,7 +39,10 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert ev.detach_cause == {"left_hand": cause, "right_hand": cause}
     for detach in (ev.hand_detach_left, ev.hand_detach_right):
         assert detach is not None and ev.push_start < detach <= ev.switch
-        assert (detach < ev.switch) == (cause == "singularity")
+        # The singularity's release is decided before (17) in a tick, so it may share the switch's tick
+        # (g1-wall-50n: both at 0.253 s); a release by the switch comes with it.
+        if cause == "switch":
+            assert detach == ev.switch
     # The QP's rows (22) hold the torques of the contact chains within 75 % of the limits: the final clip never
     # acts on them in a nominal run (it may on a free joint: `wbc.free_joint_torque_rows = false`).
     assert result.log["chain_clipped"].max() < 1e-6
