@@ -75,18 +75,19 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos) 
     """A hand's force that satisfies every friction row of its `PointContact`, diagonal in the tangent plane
     (the square's corner, at 95 %), applied to a 4 cm cube of 5 kg on the floor (a sphere would roll) with the
     contact model the scenarios are simulated with: the cube must stay put (creep under 5 mm in 1 s). With
-    MuJoCo's elliptic cone it creeps 1.4 mm."""
+    the pyramidal cone it slides 0.72 m; with MuJoCo's elliptic cone it creeps 0.06 mm."""
     import xml.etree.ElementTree as ET
 
     import mujoco
 
+    from upright.physics import GRAVITY
     from upright.sim.mjcf import build_mjcf
     from upright.sim.scene import scene_config
 
     mu, mass = 0.6, 5.0
     contact = PointContact("hand", np.array([0.0, 0.0, 1.0]), ContactConfig(friction=mu))
     t1, t2 = contact.constraint_matrix(np.eye(3))[[2, 4]] + (mu / np.sqrt(2.0)) * contact.normal
-    weight = mass * 9.81
+    weight = mass * GRAVITY
     tangential = 0.95 * (mu / np.sqrt(2.0)) * weight * (t1 + t2)  # what the floor must push back with
     wrench = tangential + weight * contact.normal
     a, b = contact.rows(np.eye(3), 0.0)

@@ -101,11 +101,13 @@ def test_talos_s_free_joints_keep_their_effort_scaled_gains(talos: RobotModel) -
     np.testing.assert_allclose(df[upper], config.joint_damping_per_effort * talos.effort_limit[upper], rtol=1e-12)
     unbounded = WbcConfig(joint_max_frequency=math.inf, joint_max_damping_ratio=math.inf)
     kf, df = joint_impedance(unbounded, talos.effort_limit, talos.joint_inertia)
+    np.testing.assert_allclose(kf, config.joint_stiffness_per_effort * talos.effort_limit, rtol=1e-12)
     np.testing.assert_allclose(df, config.joint_damping_per_effort * talos.effort_limit, rtol=1e-12)
 
 
 def test_g1_stands_up_under_8_ms_of_delay(tmp_path: Path) -> None:
-    """With the effort-scaled gains alone (``wbc.joint_max_frequency=1e9``), G1's wrist roll's damper is
+    """With the effort-scaled gains alone (both bounds lifted: ``wbc.joint_max_frequency=1e9``,
+    ``wbc.joint_max_damping_ratio=1e9``), G1's wrist roll's damper is
     unstable under this delay (D tau / I = 2.9 > pi/2): the arms shake and the robot falls at 2.9 s."""
     scenario = load_scenario("g1-wall", ["sensors.delay_ticks=8"])
     metrics = run_scenario(scenario, tmp_path, video=False, plots=False).metrics

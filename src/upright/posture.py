@@ -342,8 +342,7 @@ def chair_sit_posture(
     (rad, front edge lower), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
     contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical (unless
     ``forearms_vertical`` is false) so that the hand pushes straight down along it (and the wrist stays clear
-    of the armrest). Raises `PostureError` when the
-    targets cannot be met."""
+    of the armrest). Raises `PostureError` when the targets cannot be met."""
     if not robot.spec.seat or robot.spec.seat[0].name not in robot.contact_specs:
         raise PostureError(
             f"robot {robot.spec.name!r} cannot sit: no seat surfaces in its spec, or its model was built without them"

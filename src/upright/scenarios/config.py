@@ -86,7 +86,8 @@ class InitialSection:
     ``hand_x``, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
     steps, nearest first (0: only ``hand_x``); the run says where they went. ``forearms_vertical``: on the
     armrests, each forearm points straight down to its hand (Talos's: the push goes along it); false leaves
-    the forearms' direction to the posture (G1's short arms reach a 0.4 m armrest only so)."""
+    the forearms' direction to the posture (with vertical forearms G1's arms reached no armrest 0.40-0.50 m
+    high from a 0.28 m seat)."""
 
     com_x: float = 0.2
     hand_height: float = 1.1
