@@ -65,6 +65,8 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
      "initial.com_x must be in [-0.5, 0.5]"),
     ("huge wall distance", lambda t: ["run", "wall", "--set", "scene.wall_distance=1e10"],
      "scene.wall_distance must be in [0.2, 3]"),
+    ("unknown friction cone", lambda t: ["run", "wall", "--set", "scene.friction_cone=square"],
+     "scene.friction_cone must be one of elliptic, pyramidal, got 'square'"),
     ("multi-line --set", lambda t: ["run", "wall", "--set", "initial.com_x=0.2\nrun.duration=1"],
      "initial.com_x: the value must be on one line"),
     ("argparse: no scenario", lambda t: ["run"], "the following arguments are required: SCENARIO"),

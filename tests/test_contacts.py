@@ -65,23 +65,18 @@ def test_bad_limits_are_refused() -> None:
         PointContact("hand", np.zeros(3), CFG)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known defect: the simulator's pyramidal cone is the diamond |f1| + |f2| <= mu f_n, which the QP's "
-    "inscribed square |f1|, |f2| <= mu f_n / sqrt(2) does not lie in (README, What does not work yet)",
-)
-def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos, cone: str) -> None:  # type: ignore[no-untyped-def]
     """A hand's force that satisfies every friction row of its `PointContact`, diagonal in the tangent plane
     (the square's corner, at 95 %), applied to a 4 cm cube of 5 kg on the floor (a sphere would roll) with the
-    contact model the scenarios are simulated with: the cube must stay put (creep under 5 mm in 1 s). With
-    the pyramidal cone it slides 0.72 m; with MuJoCo's elliptic cone it creeps 0.06 mm."""
+    contact model the scenarios are simulated with (the elliptic cone): the cube stays put (creep under 5 mm in
+    1 s). With MuJoCo's pyramidal cone, the diamond |f1| + |f2| <= mu f_n, the same force slides it (0.72 m)."""
     import xml.etree.ElementTree as ET
 
     import mujoco
 
     from upright.physics import GRAVITY
-    from upright.sim.mjcf import build_mjcf
+    from upright.sim.mjcf import PhysicsConfig, build_mjcf
     from upright.sim.scene import scene_config
 
     mu, mass = 0.6, 5.0
@@ -92,7 +87,8 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos) 
     wrench = tangential + weight * contact.normal
     a, b = contact.rows(np.eye(3), 0.0)
     assert np.all(a[2:] @ wrench <= b[2:])  # inside every friction row
-    project = ET.fromstring(build_mjcf(talos, scene_config("floor")))
+    physics = PhysicsConfig() if cone == "elliptic" else PhysicsConfig(friction_cone=cone)
+    project = ET.fromstring(build_mjcf(talos, scene_config("floor"), physics))
     option, default = ET.tostring(project.find("option")).decode(), ET.tostring(project.find("default")).decode()
     xml = f"""<mujoco>{option}{default}<worldbody>
       <geom type="plane" size="1 1 0.1" friction="{mu} 0.005 0.0001" priority="1"/>
@@ -104,4 +100,5 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos) 
     for _ in range(int(round(1.0 / model.opt.timestep))):
         data.xfrc_applied[1, :3] = -tangential  # the load the floor's friction must hold
         mujoco.mj_step(model, data)
-    assert np.hypot(*data.qpos[:2]) < 0.005
+    slid = float(np.hypot(*data.qpos[:2]))
+    assert slid < 0.005 if cone == "elliptic" else slid > 0.1

@@ -1,7 +1,9 @@
-"""Talos's motion is unchanged by refactorings and speed-ups: 1 s of each of Talos's shipped scenarios against the
-logs recorded by commit 0080001 (every 20th tick) with the library versions it names. (Those logs were first
-recorded under MuJoCo 4.0.1 by d5f9b09, before session 10's speed-ups, and matched them; under MuJoCo 4.1.0 the
-chair's run differs from 4.0.1's by 5 mm in 1 s, so they were recorded again, by 0080001.)"""
+"""Talos's motion is unchanged by refactorings and speed-ups: 1 s of each of Talos's shipped scenarios against
+logs recorded earlier (every 20th tick) with the library versions they name. ``golden_logs.npz``: MuJoCo's
+pyramidal friction cone (`scene.friction_cone`), recorded by commit 0080001 (first recorded under MuJoCo 4.0.1
+by d5f9b09, before session 10's speed-ups, and matched them; under MuJoCo 4.1.0 the chair's run differs from
+4.0.1's by 5 mm in 1 s, so they were recorded again). ``golden_logs_elliptic.npz``: the elliptic cone the
+scenarios now ship with, recorded by the commit that made it the default; the code of both is the same."""
 
 from __future__ import annotations
 
@@ -15,21 +17,23 @@ from upright.scenarios import load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.run import record
 
-GOLDEN = Path(__file__).parent / "data" / "golden_logs.npz"
+DATA = Path(__file__).parent / "data"
+GOLDEN = {"pyramidal": DATA / "golden_logs.npz", "elliptic": DATA / "golden_logs_elliptic.npz"}
 
 
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
 @pytest.mark.parametrize("name", ["wall", "chair", "wall-50n"])
-def test_short_runs_match_the_logs_recorded_before_the_speedups(name: str) -> None:
+def test_short_runs_match_the_logs_recorded_before_the_speedups(name: str, cone: str) -> None:
     """q to 1e-9 and v to 1e-7; the torques to 1e-4 N m: the wrench QP's split of the load between the contacts
     is fixed only by its 1e-4 regularization, and a rounding-level change of its inputs (J_com from A_g instead
     of Pinocchio's jacobianCenterOfMass: 1e-16) moves DAQP's solution along that flat direction by up to
     1.1e-5 N m (wall-50n) while the motion stays within 1.3e-11 rad."""
-    data = np.load(GOLDEN)
+    data = np.load(GOLDEN[cone])
     recorded = dict(str(item).split("=") for item in data["versions"])
     installed = {package: importlib.metadata.version(package) for package in recorded}
     if installed != recorded:
         pytest.skip(f"recorded with {recorded}, installed {installed}: other versions' rounding differs")
-    log, _ = record(build(load_scenario(name, ["run.duration=1.0"])))
+    log, _ = record(build(load_scenario(name, ["run.duration=1.0", f"scene.friction_cone={cone}"])))
     assert np.abs(log["q"][::20] - data[f"{name}/q"]).max() <= 1e-9
     assert np.abs(log["v"][::20] - data[f"{name}/v"]).max() <= 1e-7
     assert np.abs(log["tau"][::20] - data[f"{name}/tau"]).max() <= 1e-4

@@ -311,6 +311,7 @@ def build(s: Scenario) -> Built:
         link_mass_spread=s.robot.sim_link_mass_spread,
         link_com_spread=s.robot.sim_link_com_spread,
         perturbation_seed=s.run.seed,
+        friction_cone=s.scene.friction_cone,
     )
     sim = Simulator(robot, scene, physics=physics, sensors=sensors, pushes=pushes)
     sim.reset(posture.q)

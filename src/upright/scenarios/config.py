@@ -25,6 +25,7 @@ from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
+from upright.sim.mjcf import FRICTION_CONES
 from upright.sim.scene import WallConfig
 from upright.sim.simulator import SensorConfig
 
@@ -64,7 +65,10 @@ class SceneSection:
     """Scene geometry (m) and friction. ``kind``: floor, wall or chair. The wall's face is the plane x =
     ``wall_distance``. The chair's seat top is at ``seat_height`` at its front edge x = ``seat_front``, the seat
     tilted forward by ``seat_tilt`` (degrees, front edge lower, like a sit-stand stool's); its
-    armrests' tops at ``armrest_height``, their centre lines ``initial.hand_spacing`` apart (under the hands)."""
+    armrests' tops at ``armrest_height``, their centre lines ``initial.hand_spacing`` apart (under the hands).
+    ``friction_cone``: how the simulator bounds every contact's friction, ``elliptic`` (Coulomb's round cone,
+    which holds whatever the controller's friction pyramid allows) or ``pyramidal`` (MuJoCo's default diamond,
+    which a diagonal tangential force the controller allows slips out of; runs measured before 2026-12-17)."""
 
     kind: str = "wall"
     wall_distance: float = WallConfig.distance
@@ -76,6 +80,7 @@ class SceneSection:
     floor_friction: float = 0.8
     hand_friction: float = 0.6
     seat_friction: float = 0.6
+    friction_cone: str = "elliptic"
 
 
 @dataclass(frozen=True)
@@ -398,6 +403,10 @@ class Scenario:
         if st.cmp_limit not in CMP_LIMIT_FROM:
             raise ScenarioError(
                 f"{self.name}: strategy.cmp_limit must be one of {', '.join(CMP_LIMIT_FROM)}, got {st.cmp_limit!r}"
+            )
+        if sc.friction_cone not in FRICTION_CONES:
+            raise ScenarioError(
+                f"{self.name}: scene.friction_cone must be one of {', '.join(FRICTION_CONES)}, got {sc.friction_cone!r}"
             )
         if sc.kind not in SCENE_KINDS:
             raise ScenarioError(f"{self.name}: scene.kind must be one of {', '.join(SCENE_KINDS)}, got {sc.kind!r}")

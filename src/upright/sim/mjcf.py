@@ -17,12 +17,12 @@ What is simulated, and nothing else:
   environment, never with each other (self-collision off: with the URDF's meshes the robot locks on itself);
 - visual meshes from the URDF, which never collide and carry no mass.
 
-Contact model (documented defaults of `PhysicsConfig`): pyramidal friction cones, ``condim`` 3 (sliding
-friction; a sole's four corner contacts make its torsional friction), ``solref = (0.004, 1)`` (a 4 ms
-critically damped contact: stiff enough that 45 kg on a sole sinks about a millimetre, and at least twice the
-1 ms timestep as MuJoCo requires), ``solimp = (0.99, 0.999, 0.001)``: MuJoCo's soft contacts let a loaded
-contact creep, and this impedance keeps the creep of a hand pushing on a wall under 2 mm in 5 s (MuJoCo's default
-(0.9, 0.95) lets it creep 6 mm). The friction of a contact is the
+Contact model (documented defaults of `PhysicsConfig`): elliptic friction cones, i.e. Coulomb's round cone
+|f_t| <= mu f_n, ``condim`` 3 (sliding friction; a sole's four corner contacts make its torsional friction),
+``solref = (0.004, 1)`` (a 4 ms critically damped contact: stiff enough that 45 kg on a sole sinks about a
+millimetre, and at least twice the 1 ms timestep as MuJoCo requires), ``solimp = (0.99, 0.999, 0.001)``:
+MuJoCo's soft contacts let a loaded contact creep, and this impedance keeps the creep of a hand pushing on a
+wall under 2 mm in 5 s (MuJoCo's default (0.9, 0.95) lets it creep 6 mm). The friction of a contact is the
 environment geom's (robot geoms have lower priority), so the scene config alone sets it. The integrator is
 ``implicitfast`` at 1 ms.
 """
@@ -47,6 +47,7 @@ from upright.sim.scene import SceneConfig
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch env geoms only
 ENV_CONTYPE, ENV_CONAFFINITY = 1, 2
 SOLE_THICKNESS = 0.02  # m, height of the sole box above the sole plane
+FRICTION_CONES = ("elliptic", "pyramidal")  # MuJoCo's option/cone, see `PhysicsConfig.friction_cone`
 CHAIR_LEG = 0.04  # m, side of the chair's square legs and armrest posts, thickness of the armrest bars
 
 
@@ -67,6 +68,10 @@ class PhysicsConfig:
             uniformly from [-spread, spread]; the rotational inertia about the CoM is kept.
         perturbation_seed: seeds both draws (bodies in the order of the Pinocchio joints), so a perturbed model
             is a pure function of the config.
+        friction_cone: ``"elliptic"``, Coulomb's round cone, which holds every tangential force the wrench QP's
+            inscribed pyramid |f1|, |f2| <= mu f_n / sqrt(2) allows, whatever the orientation of MuJoCo's
+            contact frame; or ``"pyramidal"``, MuJoCo's default, the diamond |f1| + |f2| <= mu f_n in that
+            frame, which a diagonal force the QP allows lies outside of (it slips).
     """
 
     timestep: float = 0.001
@@ -77,8 +82,13 @@ class PhysicsConfig:
     link_mass_spread: float = 0.0
     link_com_spread: float = 0.0
     perturbation_seed: int = 0
+    friction_cone: str = "elliptic"
 
     def __post_init__(self) -> None:
+        if self.friction_cone not in FRICTION_CONES:
+            raise SimulationError(
+                f"physics.friction_cone must be one of {', '.join(FRICTION_CONES)}, got {self.friction_cone!r}"
+            )
         if not (0.0 < self.timestep <= 0.001):
             raise SimulationError(f"physics.timestep must be in (0, 0.001] s, got {self.timestep}")
         if self.solref[0] < 2.0 * self.timestep:
@@ -150,7 +160,7 @@ class MjcfBuilder:
             "option",
             timestep=f"{p.timestep:.9g}",
             integrator="implicitfast",
-            cone="pyramidal",
+            cone=p.friction_cone,
             gravity=f"0 0 {-GRAVITY:g}",
         )
         ET.SubElement(option, "flag", energy="enable")
