@@ -13,7 +13,7 @@ import pytest
 
 from upright.check_robot import model_errors
 from upright.model import RobotModel
-from upright.sim.scene import scene_config
+from upright.sim.scene import FloorScene
 from upright.sim.simulator import Simulator
 
 N_CONFIGS = 20
@@ -22,7 +22,7 @@ RTOL = 1e-6
 
 @pytest.fixture(scope="module")
 def sims(robot: RobotModel) -> Simulator:
-    return Simulator(robot, scene_config("floor"))
+    return Simulator(robot, FloorScene())
 
 
 def test_pinocchio_and_mujoco_agree(robot: RobotModel, sims: Simulator) -> None:

@@ -13,6 +13,7 @@ from upright.metrics import RELEASE_GRACE
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build, scene_of
 from upright.scenarios.run import record
+from upright.sim.scene import WallScene
 
 
 def _export(tmp_path: Path, name: str, *overrides: str) -> mujoco.MjModel:
@@ -43,7 +44,7 @@ def test_the_export_is_the_scenarios_scene_at_its_starting_posture(
     scenario = load_scenario(name, list(overrides))
     scene = scene_of(scenario)
     built = build(scenario)
-    if scene.kind == "wall":
+    if isinstance(scene, WallScene):
         assert _corner(model, model.geom("wall"), (-1, 0, 0))[0] == pytest.approx(scenario.scene.wall_distance)
     else:
         chair = scene.chair

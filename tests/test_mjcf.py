@@ -12,12 +12,12 @@ import pytest
 from upright.errors import SceneError, SimulationError
 from upright.model import RobotModel
 from upright.sim.mjcf import ENV_CONAFFINITY, ENV_CONTYPE, SOLE_THICKNESS, PhysicsConfig, build_mjcf
-from upright.sim.scene import ChairConfig, SceneConfig, WallConfig, scene_config
+from upright.sim.scene import ChairConfig, ChairScene, FloorScene, WallConfig, WallScene, default_scene
 
 
 @pytest.mark.parametrize("kind", ["floor", "wall", "chair"])
 def test_only_plain_motors_and_no_equality(robot: RobotModel, kind: str) -> None:
-    xml = build_mjcf(robot, scene_config(kind))
+    xml = build_mjcf(robot, default_scene(kind))
     root = ET.fromstring(xml)
     assert root.find("equality") is None
     assert not {e.tag for e in root.iter()} & {"weld", "connect", "position", "velocity", "general", "mocap"}
@@ -37,7 +37,7 @@ def test_only_plain_motors_and_no_equality(robot: RobotModel, kind: str) -> None
 
 
 def test_soles_and_hands_match_the_spec(robot: RobotModel) -> None:
-    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("floor")))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, FloorScene()))
     d = mujoco.MjData(m)
     for sole in robot.spec.soles:
         g = m.geom(sole.name)
@@ -51,7 +51,7 @@ def test_soles_and_hands_match_the_spec(robot: RobotModel) -> None:
     # At the standing pose the sole boxes' bottom faces lie on the floor and span the spec's rectangles.
     from upright.sim.simulator import Simulator
 
-    sim = Simulator(robot, scene_config("floor"))
+    sim = Simulator(robot, FloorScene())
     sim.reset(robot.standing_configuration())
     d = sim.data
     for sole in robot.spec.soles:
@@ -69,7 +69,7 @@ def test_soles_and_hands_match_the_spec(robot: RobotModel) -> None:
 
 
 def test_robot_does_not_collide_with_itself(robot: RobotModel) -> None:
-    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("chair")))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(robot, ChairScene()))
     robot_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and (m.geom_contype[g] or m.geom_conaffinity[g])]
     env_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
     assert len(robot_geoms) > 2 * robot.n_joints // 3  # links carry collision shapes, not only feet and hands
@@ -83,13 +83,13 @@ def test_robot_does_not_collide_with_itself(robot: RobotModel) -> None:
 
 
 def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
-    wall = SceneConfig(kind="wall", wall=WallConfig(distance=0.65), hand_friction=0.45)
+    wall = WallScene(WallConfig(distance=0.65), hand_friction=0.45)
     m = mujoco.MjModel.from_xml_string(build_mjcf(talos, wall))
     g = m.geom("wall")
     assert g.pos[0] - g.size[0] == pytest.approx(0.65)
     assert g.friction[0] == pytest.approx(0.45)
     assert m.geom_contype[g.id] == ENV_CONTYPE and m.geom_conaffinity[g.id] == ENV_CONAFFINITY
-    chair = SceneConfig(kind="chair", chair=ChairConfig(seat_height=0.5, seat_front=-0.2, armrests=False))
+    chair = ChairScene(ChairConfig(seat_height=0.5, seat_front=-0.2, armrests=False))
     m = mujoco.MjModel.from_xml_string(build_mjcf(talos, chair))
     seat = m.geom("seat")
     assert seat.pos[2] + seat.size[2] == pytest.approx(0.5)
@@ -101,7 +101,7 @@ def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
 def test_a_tilted_seat_has_its_front_edge_where_asked_and_legs_up_to_it(talos: RobotModel) -> None:
     tilt = np.radians(20.0)
     chair = ChairConfig(seat_height=0.4, seat_front=-0.15, seat_tilt=tilt, armrests=False)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, SceneConfig(kind="chair", chair=chair)))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, ChairScene(chair)))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     seat = m.geom("seat")
@@ -121,7 +121,7 @@ def test_a_tilted_seat_has_its_front_edge_where_asked_and_legs_up_to_it(talos: R
 
 def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
     physics = PhysicsConfig(timestep=0.0005, joint_friction_scale=0.0, mass_scale=1.1)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, scene_config("floor"), physics))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, FloorScene(), physics))
     assert m.opt.timestep == pytest.approx(0.0005)
     np.testing.assert_allclose(m.dof_frictionloss, 0.0)
     assert float(np.sum(m.body_mass)) == pytest.approx(1.1 * talos.mass)
@@ -130,13 +130,11 @@ def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
     with pytest.raises(SceneError, match="scene.wall.distance"):
         WallConfig(distance=-1.0)
     with pytest.raises(SceneError, match="unknown scene"):
-        scene_config("ramp")
-    with pytest.raises(SceneError, match="unknown scene key"):
-        scene_config("wall", wall_distance=0.5)
+        default_scene("ramp")
 
 
 def test_link_perturbation_is_seeded_bounded_and_per_link(talos: RobotModel) -> None:
-    scene = scene_config("floor")
+    scene = FloorScene()
     nominal = build_mjcf(talos, scene)
     assert build_mjcf(talos, scene, PhysicsConfig(perturbation_seed=5)) == nominal  # no spread: the URDF's values
     config = PhysicsConfig(link_mass_spread=0.05, link_com_spread=0.01, perturbation_seed=3)
@@ -167,8 +165,8 @@ def test_capsule_links_get_the_capsule_of_their_box(robot: RobotModel) -> None:
     floor as the shank tilts forward from a sitting pose)."""
     links = SHANKS[robot.spec.name]
     capsuled = RobotModel(dataclasses.replace(robot.spec, collision_capsule_links=links), with_geometry=True)
-    boxes = mujoco.MjModel.from_xml_string(build_mjcf(robot, scene_config("floor")))
-    capsules = mujoco.MjModel.from_xml_string(build_mjcf(capsuled, scene_config("floor")))
+    boxes = mujoco.MjModel.from_xml_string(build_mjcf(robot, FloorScene()))
+    capsules = mujoco.MjModel.from_xml_string(build_mjcf(capsuled, FloorScene()))
     assert capsules.ngeom == boxes.ngeom
     changed = [g for g in range(boxes.ngeom) if capsules.geom_type[g] != boxes.geom_type[g]]
     assert len(changed) == len(links)

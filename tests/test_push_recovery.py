@@ -20,7 +20,7 @@ from upright.run import simulate
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.run import record, run_scenario
-from upright.sim.scene import scene_config
+from upright.sim.scene import FloorScene
 from upright.sim.simulator import Push, Simulator
 
 pytestmark = pytest.mark.slow
@@ -36,7 +36,7 @@ def _shove(angle_deg: float, impulse: float = IMPULSE) -> tuple[float, float, fl
 @pytest.mark.parametrize("angle", range(0, 360, 45))
 def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotModel, angle: int) -> None:
     push = Push(force=_shove(angle), start=0.3, duration=DURATION, body=talos.spec.torso_link)
-    sim = Simulator(talos, scene_config("floor"), pushes=(push,))
+    sim = Simulator(talos, FloorScene(), pushes=(push,))
     q0 = talos.standing_configuration()
     sim.reset(q0)
     wbc = PassivityWbc(talos)

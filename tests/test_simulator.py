@@ -13,14 +13,14 @@ from upright.errors import SimulationError
 from upright.model import RobotModel
 from upright.run import simulate
 from upright.sim.mjcf import PhysicsConfig
-from upright.sim.scene import scene_config
+from upright.sim.scene import FloorScene, WallScene
 from upright.sim.simulator import Push, SensorConfig, Simulator
 
 G = 9.81
 
 
 def test_state_round_trip_and_velocity_convention(robot: RobotModel) -> None:
-    sim = Simulator(robot, scene_config("floor"))
+    sim = Simulator(robot, FloorScene())
     rng = np.random.default_rng(8)
     for _ in range(5):
         q, v = random_state(robot, rng)
@@ -54,7 +54,7 @@ def test_only_gravity_and_declared_pushes_change_the_momentum(
     0.05 kg m/s, where a hidden force of 1 N would add 0.4 kg m/s.
     """
     pushes = () if push_force is None else (Push(force=push_force, start=0.05, duration=0.2, body="torso_2_link"),)
-    sim = Simulator(talos, scene_config("floor"), physics=PhysicsConfig(timestep=timestep), pushes=pushes)
+    sim = Simulator(talos, FloorScene(), physics=PhysicsConfig(timestep=timestep), pushes=pushes)
     q = talos.standing_configuration()
     q[2] += 5.0
     state = sim.reset(q)
@@ -70,7 +70,7 @@ def test_only_gravity_and_declared_pushes_change_the_momentum(
 
 
 def test_zero_torque_collapses(talos: RobotModel) -> None:
-    sim = Simulator(talos, scene_config("floor"))
+    sim = Simulator(talos, FloorScene())
     q0 = talos.standing_configuration()
     sim.reset(q0)
     for _ in range(2000):
@@ -82,7 +82,7 @@ def test_zero_torque_collapses(talos: RobotModel) -> None:
 
 @pytest.mark.slow
 def test_hold_controller_keeps_talos_up_for_5_s(talos: RobotModel) -> None:
-    sim = Simulator(talos, scene_config("wall"))
+    sim = Simulator(talos, WallScene())
     q0 = talos.standing_configuration()
     sim.reset(q0)
     log = simulate(sim, talos, HoldController(talos, q0), 5.0)
@@ -99,7 +99,7 @@ def test_hold_controller_keeps_talos_up_for_5_s(talos: RobotModel) -> None:
 
 def test_measurements_are_delayed_and_noisy(talos: RobotModel) -> None:
     sensors = SensorConfig(joint_position_noise=0.01, joint_velocity_noise=0.1, delay_ticks=3, seed=4)
-    sim = Simulator(talos, scene_config("floor"), sensors=sensors)
+    sim = Simulator(talos, FloorScene(), sensors=sensors)
     q = talos.standing_configuration()
     q[2] += 2.0
     sim.reset(q)
@@ -111,7 +111,7 @@ def test_measurements_are_delayed_and_noisy(talos: RobotModel) -> None:
     assert measured.t == pytest.approx(truth[-4].t)
     err = measured.q[7:] - truth[-4].q[7:]
     assert 0.005 < np.std(err) < 0.02
-    clean = Simulator(talos, scene_config("floor"), sensors=SensorConfig(delay_ticks=0))
+    clean = Simulator(talos, FloorScene(), sensors=SensorConfig(delay_ticks=0))
     clean.reset(q)
     np.testing.assert_array_equal(clean.measure().q, clean.state.q)
 
@@ -119,7 +119,7 @@ def test_measurements_are_delayed_and_noisy(talos: RobotModel) -> None:
 def test_the_imu_reads_the_base_orientation_and_rate(talos: RobotModel) -> None:
     """The IMU on the base (read on demand): its quaternion is the base's, its gyro the base angular velocity in
     the base frame."""
-    sim = Simulator(talos, scene_config("floor"))
+    sim = Simulator(talos, FloorScene())
     q = talos.standing_configuration()
     v = np.zeros(talos.nv)
     v[3:6] = (0.1, -0.2, 0.3)
@@ -130,7 +130,7 @@ def test_the_imu_reads_the_base_orientation_and_rate(talos: RobotModel) -> None:
 
 
 def test_bad_commands_raise(talos: RobotModel) -> None:
-    sim = Simulator(talos, scene_config("floor"))
+    sim = Simulator(talos, FloorScene())
     sim.reset(talos.standing_configuration())
     tau = np.zeros(talos.n_joints)
     tau[3] = np.nan
@@ -139,13 +139,13 @@ def test_bad_commands_raise(talos: RobotModel) -> None:
     with pytest.raises(SimulationError, match="shape"):
         sim.step(np.zeros(3))
     with pytest.raises(SimulationError, match="push body"):
-        Simulator(talos, scene_config("floor"), pushes=(Push((1.0, 0, 0), 0.0, 0.1, "no_such_link"),))
+        Simulator(talos, FloorScene(), pushes=(Push((1.0, 0, 0), 0.0, 0.1, "no_such_link"),))
     with pytest.raises(SimulationError, match="multiple"):
-        Simulator(talos, scene_config("floor"), control_dt=0.0015)
+        Simulator(talos, FloorScene(), control_dt=0.0015)
 
 
 def test_the_deepest_penetration_is_how_far_the_soles_start_below_the_floor(robot: RobotModel) -> None:
-    sim = Simulator(robot, scene_config("floor"))
+    sim = Simulator(robot, FloorScene())
     q = robot.standing_configuration()
     sim.reset(q + 0.001 * np.eye(len(q))[2])
     assert sim.deepest_penetration() == (0.0, "")  # 1 mm above: nothing touches

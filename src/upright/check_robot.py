@@ -32,7 +32,7 @@ from upright.control.wbc import PassivityWbc, WbcReference
 from upright.model import RobotModel, tilt_from_vertical
 from upright.run import simulate
 from upright.scenarios.config import WbcSection
-from upright.sim.scene import scene_config
+from upright.sim.scene import FloorScene
 from upright.sim.simulator import Simulator
 from upright.video import FRAMED_COM_HEIGHT
 
@@ -99,7 +99,7 @@ def model_errors(robot: RobotModel, sim: Simulator, configs: int = CONSISTENCY_C
 
 
 def check_models(robot: RobotModel) -> Check:
-    errors = model_errors(robot, Simulator(robot, scene_config("floor")))
+    errors = model_errors(robot, Simulator(robot, FloorScene()))
     figure = ", ".join(f"{k} {v:.1e}" for k, v in errors.items())
     return Check("models agree", max(errors.values()) <= CONSISTENCY_RTOL, f"worst relative errors: {figure}")
 
@@ -111,7 +111,7 @@ def check_frames(robot: RobotModel) -> Check:
     tilt = max(tilt_from_vertical(p.rotation) for p in (lp, rp))
     height = max(abs(lp.translation[2]), abs(rp.translation[2]))
     hands = [robot.frame_placement(q, h.name).translation[1] for h in robot.spec.hands]
-    sim = Simulator(robot, scene_config("floor"))
+    sim = Simulator(robot, FloorScene())
     up = np.eye(len(q))[2] * 0.001
     sim.reset(q - up)  # 1 mm into the floor: the feet, and only they, touch it
     touching = sorted(sim.touching_bodies())
@@ -128,7 +128,7 @@ def check_frames(robot: RobotModel) -> Check:
 
 
 def check_stands(robot: RobotModel, duration: float = 5.0) -> Check:
-    sim = Simulator(robot, scene_config("floor"))
+    sim = Simulator(robot, FloorScene())
     q0 = robot.standing_configuration()
     sim.reset(q0)
     wbc = PassivityWbc(robot, WbcSection().wbc_config(robot.mass, robot.standing_inertia))

@@ -312,13 +312,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
     from upright.sim.mjcf import build_mjcf, with_keyframe
-    from upright.sim.scene import scene_config
+    from upright.sim.scene import ChairScene, default_scene
 
     if args.scene_only:
         if args.overrides:
             raise UprightError("--set applies to a scenario, not to --scene-only")
-        scene = scene_config(args.scenario)
-        robot = RobotModel(get_robot_spec(args.robot), with_geometry=True, with_seat=args.scenario == "chair")
+        scene = default_scene(args.scenario)
+        robot = RobotModel(get_robot_spec(args.robot), with_geometry=True, with_seat=isinstance(scene, ChairScene))
         write_file(args.output, build_mjcf(robot, scene))
         print(
             f"wrote {args.output} ({args.robot} in the bare {args.scenario} scene, its defaults); open it with: "
@@ -381,11 +381,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_hold(args: argparse.Namespace) -> int:
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
-    from upright.sim.scene import scene_config
+    from upright.sim.scene import default_scene
 
     if not (MIN_DURATION <= args.duration <= 600.0):
         raise UprightError(f"--duration must be in [{MIN_DURATION:g}, 600] s, got {args.duration:g}")
-    scene = scene_config(args.scene)
+    scene = default_scene(args.scene)
     robot = RobotModel(get_robot_spec(args.robot), with_geometry=True)
     out: Path = check_output_path(args.out if args.out is not None else Path("runs") / f"hold-{args.scene}")
     with results_dir(out, overwrite=args.overwrite) as tmp:

@@ -96,13 +96,15 @@ class Replay:
         from upright.robots import get_robot_spec
         from upright.scenarios.build import scene_of
         from upright.scenarios.config import scenario_from_dict
+        from upright.sim.scene import ChairScene
         from upright.sim.simulator import Simulator
 
         self.run = run
         scenario = scenario_from_dict(run.scenario)
-        chair = scenario.scene.kind == "chair"
+        environment = scene_of(scenario)
+        chair = isinstance(environment, ChairScene)
         robot = RobotModel(get_robot_spec(scenario.robot.name), with_geometry=True, with_seat=chair)
-        sim = Simulator(robot, scene_of(scenario))  # its MJCF and kinematics only: nothing is stepped
+        sim = Simulator(robot, environment)  # its MJCF and kinematics only: nothing is stepped
         log = run.log
         t = log["t"]
         stride = max(1, int(round(frame_step / max(float(np.median(np.diff(t))), 1e-6)))) if len(t) > 1 else 1

@@ -20,8 +20,8 @@ from upright.physics import GRAVITY
 from upright.posture import PostureError, PostureSolution, chair_sit_posture, wall_lean_posture
 from upright.robots import get_robot_spec
 from upright.scenarios.config import HAND_SEARCH_STEP, InfeasibleStart, Scenario, ScenarioError
-from upright.sim.mjcf import CHAIR_LEG, PhysicsConfig
-from upright.sim.scene import ChairConfig, SceneConfig, WallConfig
+from upright.sim.mjcf import PhysicsConfig
+from upright.sim.scene import CHAIR_LEG, ChairConfig, ChairScene, Scene, WallConfig, WallScene
 from upright.sim.simulator import Push, SensorConfig, Simulator
 
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
@@ -57,12 +57,12 @@ def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig, ContactC
     return feet, hands, seat
 
 
-def _wbc(robot: RobotModel, s: Scenario) -> PassivityWbc:
+def _wbc(robot: RobotModel, s: Scenario, scene: Scene) -> PassivityWbc:
     """A WBC with the scenario's initial contacts: both feet and both hands, on the wall or on the armrests;
     on a chair also the seat surfaces (the backs of the thighs)."""
     feet, hands, seat = contact_configs(s)
     contacts = foot_contacts(robot, feet)
-    if s.scene.kind == "chair":
+    if isinstance(scene, ChairScene):
         contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat)
     else:
         contacts += hand_contacts(robot, WALL_NORMAL, hands)
@@ -72,8 +72,8 @@ def _wbc(robot: RobotModel, s: Scenario) -> PassivityWbc:
     return wbc
 
 
-def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
-    wbc = _wbc(robot, s)
+def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> StandUp:
+    wbc = _wbc(robot, s, scene)
     st = s.strategy
     config = StandUpConfig(
         push_start=st.push_start,
@@ -104,9 +104,9 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario) -> StandUp:
     return StandUp(robot, wbc, q0, config)
 
 
-def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> None:
+def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> None:
     """Refuse an initial posture that the contacts and torque limits cannot hold at rest, naming the limit."""
-    wbc = _wbc(robot, s)
+    wbc = _wbc(robot, s, scene)
     terms = robot.update(q0, np.zeros(robot.nv))
     result = wbc.command(terms, WbcReference.hold(terms.com, terms.base_rotation, q0[7:]), 0.0)
     error = result.qp.com_wrench - result.desired_wrench
@@ -137,10 +137,10 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario) -> 
     )
 
 
-def _posture(robot: RobotModel, s: Scenario, scene: SceneConfig, hand_x: float) -> PostureSolution:
+def _posture(robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, hand_x: float) -> PostureSolution:
     i = s.initial
     try:
-        if scene.kind == "chair":
+        if isinstance(scene, ChairScene):
             c = scene.chair
             z = c.armrest_height + robot.spec.hands[0].radius
             hands = (np.array([hand_x, 0.5 * i.hand_spacing, z]), np.array([hand_x, -0.5 * i.hand_spacing, z]))
@@ -162,19 +162,21 @@ def _posture(robot: RobotModel, s: Scenario, scene: SceneConfig, hand_x: float) 
         )
     except PostureError as exc:
         hint = ""
-        if scene.kind == "wall" and exc.task in {"com", *(h.name for h in robot.spec.hands)}:
+        if isinstance(scene, WallScene) and exc.task in {"com", *(h.name for h in robot.spec.hands)}:
             hint = " (out of the arms' reach: bring the wall nearer with scene.wall_distance, or the CoM toward it)"
         raise InfeasibleStart(f"{s.name}: {exc}{hint}") from None
 
 
-def held_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> tuple[PostureSolution, tuple[str, ...]]:
+def held_posture(
+    robot: RobotModel, s: Scenario, scene: WallScene | ChairScene
+) -> tuple[PostureSolution, tuple[str, ...]]:
     """The initial posture, checked on the chair and held at rest (`check_static_feasibility`); and the notes
     on what it changed. On a chair whose hands cannot be reached or held at ``initial.hand_x``, the hands are
     tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
     and over the bars); the first refusal is raised when none holds."""
     i = s.initial
     placements = [i.hand_x]
-    if scene.kind == "chair":
+    if isinstance(scene, ChairScene):
         c = scene.chair
         back, front = c.armrest_front - c.armrest_length, c.armrest_front
         steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
@@ -185,9 +187,9 @@ def held_posture(robot: RobotModel, s: Scenario, scene: SceneConfig) -> tuple[Po
     for hand_x in placements:
         try:
             posture = _posture(robot, s, scene, hand_x)
-            if scene.kind == "chair":
+            if isinstance(scene, ChairScene):
                 check_on_the_chair(robot, posture.q, s, scene.chair)
-            check_static_feasibility(robot, posture.q, s)
+            check_static_feasibility(robot, posture.q, s, scene)
         except InfeasibleStart as exc:
             first = first or exc
             continue
@@ -236,60 +238,60 @@ def check_start_is_upright_and_clear(sim: Simulator, q0: np.ndarray, s: Scenario
             f"more than {MAX_TILT_FALL:g} as a fall); bring the hands higher or the CoM nearer the feet"
         )
     allowed = {sim.body_of_contact(c.name) for c in (*robot.spec.soles, *robot.spec.hands)}
-    if s.scene.kind == "chair":
+    if isinstance(sim.scene, ChairScene):
         allowed |= {sim.body_of_contact(c.name) for c in robot.spec.seat} | {sim.base_body}
     extra = sorted(sim.touching_bodies() - allowed)
     if extra:
         raise InfeasibleStart(
-            f"{s.name}: in the posture that reaches these targets {', '.join(extra)} touch the {s.scene.kind} "
-            f"(only the feet and hands may); move the {s.scene.kind} or the CoM"
+            f"{s.name}: in the posture that reaches these targets {', '.join(extra)} touch the {sim.scene.name} "
+            f"(only the feet and hands may); move the {sim.scene.name} or the CoM"
         )
     depth, body = sim.deepest_penetration()
     if depth > MAX_START_PENETRATION:
         raise InfeasibleStart(
             f"{s.name}: in the posture that reaches these targets {body} starts {1000 * depth:.0f} mm inside the "
-            f"{s.scene.kind} (its collision shape; the contacts of the posture are the spec's seat, soles and hands)"
+            f"{sim.scene.name} (its collision shape; the contacts of the posture are the spec's seat, soles and hands)"
         )
 
 
-def scene_of(s: Scenario) -> SceneConfig:
-    """The simulated environment of a scenario. On a chair the hands must land on the armrests, which run back
-    from the seat's front edge."""
+def scene_of(s: Scenario) -> WallScene | ChairScene:
+    """The simulated environment of a scenario (`ScenarioError` for a floor, where nothing is to stand up
+    from). On a chair the armrests run back from the seat's front edge, ``initial.hand_spacing`` apart, and
+    the hands must land on them."""
     c = s.scene
-    chair = ChairConfig(
-        seat_height=c.seat_height,
-        seat_front=c.seat_front,
-        seat_tilt=math.radians(c.seat_tilt),
-        armrest_height=c.armrest_height,
-        armrest_spacing=s.initial.hand_spacing,
-        armrest_front=c.seat_front + CHAIR_LEG,
-    )
+    try:
+        if c.kind == "wall":
+            wall = WallConfig(distance=c.wall_distance, height=c.wall_height)
+            return WallScene(wall, floor_friction=c.floor_friction, hand_friction=c.hand_friction)
+        if c.kind != "chair":
+            raise ScenarioError(
+                f"{s.name}: scene.kind {c.kind!r} has no standing-up run (the robot needs a wall or a chair)"
+            )
+        chair = ChairConfig(
+            seat_height=c.seat_height,
+            seat_front=c.seat_front,
+            seat_tilt=math.radians(c.seat_tilt),
+            armrest_height=c.armrest_height,
+            armrest_spacing=s.initial.hand_spacing,
+            armrest_front=c.seat_front + CHAIR_LEG,
+        )
+        scene = ChairScene(
+            chair, floor_friction=c.floor_friction, hand_friction=c.hand_friction, seat_friction=c.seat_friction
+        )
+    except SceneError as exc:
+        raise ScenarioError(f"{s.name}: {exc}") from None
     back, front = chair.armrest_front - chair.armrest_length, chair.armrest_front
-    if c.kind == "chair" and not back < s.initial.hand_x < front:
+    if not back < s.initial.hand_x < front:
         raise ScenarioError(
             f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "
             f"(x from {back:g} to {front:g} m)"
         )
-    return SceneConfig(
-        kind=c.kind,
-        wall=WallConfig(distance=c.wall_distance, height=c.wall_height),
-        chair=chair,
-        floor_friction=c.floor_friction,
-        hand_friction=c.hand_friction,
-        seat_friction=c.seat_friction,
-    )
+    return scene
 
 
 def build(s: Scenario) -> Built:
-    if s.scene.kind not in ("wall", "chair"):
-        raise ScenarioError(
-            f"{s.name}: scene.kind {s.scene.kind!r} has no standing-up run (the robot needs a wall or a chair)"
-        )
-    try:
-        scene = scene_of(s)
-    except SceneError as exc:
-        raise ScenarioError(f"{s.name}: {exc}") from None
-    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=s.scene.kind == "chair")
+    scene = scene_of(s)
+    robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=isinstance(scene, ChairScene))
     posture, notes = held_posture(robot, s, scene)
     d = s.disturbance
     pushes = (
@@ -316,4 +318,4 @@ def build(s: Scenario) -> Built:
     sim = Simulator(robot, scene, physics=physics, sensors=sensors, pushes=pushes)
     sim.reset(posture.q)
     check_start_is_upright_and_clear(sim, posture.q, s)
-    return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s), notes)
+    return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s, scene), notes)

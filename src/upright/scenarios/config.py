@@ -26,12 +26,11 @@ from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
 from upright.sim.mjcf import FRICTION_CONES
-from upright.sim.scene import WallConfig
+from upright.sim.scene import SCENE_KINDS, ChairConfig, ChairScene, WallConfig
 from upright.sim.simulator import SensorConfig
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 CMP_LIMIT_FROM = ("off", "rising", "standing")  # strategy.cmp_limit
-SCENE_KINDS = ("wall", "chair", "floor")
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
 HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
 MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
@@ -73,13 +72,13 @@ class SceneSection:
     kind: str = "wall"
     wall_distance: float = WallConfig.distance
     wall_height: float = WallConfig.height
-    seat_height: float = 0.34
-    seat_front: float = -0.04
+    seat_height: float = ChairConfig.seat_height
+    seat_front: float = ChairConfig.seat_front
     seat_tilt: float = 0.0
-    armrest_height: float = 0.6
-    floor_friction: float = 0.8
-    hand_friction: float = 0.6
-    seat_friction: float = 0.6
+    armrest_height: float = ChairConfig.armrest_height
+    floor_friction: float = ChairScene.floor_friction
+    hand_friction: float = ChairScene.hand_friction
+    seat_friction: float = ChairScene.seat_friction
     friction_cone: str = "elliptic"
 
 

@@ -21,6 +21,7 @@ from upright.model import ModelTerms, RobotModel, tilt_from_vertical
 from upright.run import RunLog, simulate
 from upright.scenarios.build import Built, build
 from upright.scenarios.config import Scenario, ScenarioError, json_sha256
+from upright.sim.scene import ChairScene
 
 STRIP_TIMES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)  # s, the moments shown in frames.png
 
@@ -116,7 +117,7 @@ def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: 
     feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
     ev = controller.events
     supports = {sim.body_of_contact(h.name): controller.release_time(h.name) for h in robot.spec.hands}
-    if built.scenario.scene.kind == "chair":  # the thighs, and the pelvis above them, sit until seat-off
+    if isinstance(sim.scene, ChairScene):  # the thighs, and the pelvis above them, sit until seat-off
         for c in robot.spec.seat:
             supports[sim.body_of_contact(c.name)] = supports[sim.base_body] = controller.release_time(c.name)
     events = Events(

@@ -42,13 +42,12 @@ from upright.errors import SimulationError
 from upright.model import RobotModel
 from upright.physics import GRAVITY
 from upright.robots.spec import SoleSpec
-from upright.sim.scene import SceneConfig
+from upright.sim.scene import CHAIR_LEG, ChairScene, Scene, WallScene
 
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch env geoms only
 ENV_CONTYPE, ENV_CONAFFINITY = 1, 2
 SOLE_THICKNESS = 0.02  # m, height of the sole box above the sole plane
 FRICTION_CONES = ("elliptic", "pyramidal")  # MuJoCo's option/cone, see `PhysicsConfig.friction_cone`
-CHAIR_LEG = 0.04  # m, side of the chair's square legs and armrest posts, thickness of the armrest bars
 
 
 @dataclass(frozen=True)
@@ -127,13 +126,13 @@ _AXES = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (
 class MjcfBuilder:
     """Writes the MJCF of a robot in a scene. `xml` is the document; `build` returns it as a string."""
 
-    def __init__(self, robot: RobotModel, scene: SceneConfig, physics: PhysicsConfig | None = None) -> None:
+    def __init__(self, robot: RobotModel, scene: Scene, physics: PhysicsConfig | None = None) -> None:
         if len(robot.geometry) != 2:
             raise SimulationError("RobotModel must be built with with_geometry=True to generate MJCF")
         self.robot = robot
         self.scene = scene
         self.physics = physics or PhysicsConfig()
-        self.root = ET.Element("mujoco", model=f"upright-{robot.spec.name}-{scene.kind}")
+        self.root = ET.Element("mujoco", model=f"upright-{robot.spec.name}-{scene.name}")
         self._assets = ET.SubElement(self.root, "asset")
         self._mesh_names: dict[tuple[str, str], str] = {}
         self._write_options()
@@ -214,20 +213,20 @@ class MjcfBuilder:
         s = self.scene
         ET.SubElement(world, "light", name="key", pos="1.5 -2 3.5", dir="-0.4 0.5 -1", diffuse="0.5 0.5 0.5")
         self._env_geom(world, "floor", s.floor_friction, type="plane", size="6 6 0.1", material="floor")
-        if s.kind == "wall":
+        if isinstance(s, WallScene):
             w = s.wall
             centre = (w.distance + 0.5 * w.thickness, 0.0, 0.5 * w.height)
             half = (0.5 * w.thickness, 0.5 * w.width, 0.5 * w.height)
             self._env_geom(
                 world, "wall", s.hand_friction, type="box", pos=_fmt(centre), size=_fmt(half), material="wall"
             )
-        elif s.kind == "chair":
-            self._write_chair(world)
+        elif isinstance(s, ChairScene):
+            self._write_chair(world, s)
 
-    def _write_chair(self, world: ET.Element) -> None:
+    def _write_chair(self, world: ET.Element, s: ChairScene) -> None:
         """A seat slab on four legs (the space under its front stays free for the heels and calves) and, when
         asked, two armrest bars, each on a post at its back end."""
-        s, c = self.scene, self.scene.chair
+        c = s.chair
         half_leg = 0.5 * CHAIR_LEG
         slab_half = (0.5 * c.seat_depth, 0.5 * c.seat_width, 0.5 * c.seat_thickness)
         # the slab turned about y by the tilt: its local +x (forward) points down by seat_tilt
@@ -463,7 +462,7 @@ class MjcfBuilder:
         return ET.tostring(self.root, encoding="unicode")
 
 
-def build_mjcf(robot: RobotModel, scene: SceneConfig, physics: PhysicsConfig | None = None) -> str:
+def build_mjcf(robot: RobotModel, scene: Scene, physics: PhysicsConfig | None = None) -> str:
     """The MJCF document (a string) of ``robot`` in ``scene``."""
     return MjcfBuilder(robot, scene, physics).build()
 

@@ -1,4 +1,4 @@
-"""The environment the robot stands up in: floor, an optional wall in +x, an optional chair in -x.
+"""The environment the robot stands up in: the floor alone, or with a wall in +x, or with a chair in -x.
 
 World frame {I} as in the paper: origin on the floor midway between the feet of the standing pose, z up, x
 toward the wall and out of the chair. Dimensions in metres, friction coefficients dimensionless (Coulomb).
@@ -7,12 +7,12 @@ toward the wall and out of the chair. Dimensions in metres, friction coefficient
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 from upright.errors import SceneError
 
-SCENE_KINDS = ("floor", "wall", "chair")
+CHAIR_LEG = 0.04  # m, side of the chair's square legs and armrest posts, thickness of the armrest bars
 
 
 def _positive(obj: object, names: tuple[str, ...], prefix: str) -> None:
@@ -44,7 +44,9 @@ class WallConfig:
 
 @dataclass(frozen=True)
 class ChairConfig:
-    """A rigid chair behind the robot: a seat slab on four legs and optional armrests (bars on posts).
+    """A rigid chair behind the robot: a seat slab on four legs and optional armrests (bars on posts). The
+    defaults are the `chair` scenario's chair (a 0.34 m seat, its front edge 0.15 m behind the feet centre, the
+    armrests from one leg's width behind it).
 
     Attributes:
         seat_height: height of the seat's top face at its front edge (m).
@@ -61,17 +63,17 @@ class ChairConfig:
         armrest_length: armrest extent along -x from its front end (m).
     """
 
-    seat_height: float = 0.45
+    seat_height: float = 0.34
     seat_thickness: float = 0.05
-    seat_front: float = -0.1
+    seat_front: float = -0.15
     seat_tilt: float = 0.0
     seat_depth: float = 0.4
     seat_width: float = 0.7
     armrests: bool = True
-    armrest_height: float = 0.62
-    armrest_spacing: float = 0.62
+    armrest_height: float = 0.6
+    armrest_spacing: float = 0.72
     armrest_width: float = 0.06
-    armrest_front: float = -0.05
+    armrest_front: float = -0.15 + CHAIR_LEG
     armrest_length: float = 0.4
 
     @property
@@ -108,35 +110,71 @@ class ChairConfig:
 
 
 @dataclass(frozen=True)
-class SceneConfig:
-    """Which environment to build, and its contact properties.
+class FloorScene:
+    """The floor alone.
 
     Attributes:
-        kind: ``"floor"``, ``"wall"`` or ``"chair"``.
-        wall: the wall, used when ``kind == "wall"``.
-        chair: the chair, used when ``kind == "chair"``.
         floor_friction: Coulomb friction of the feet on the floor.
-        hand_friction: Coulomb friction of the hands on the wall or the chair.
-        seat_friction: Coulomb friction of the pelvis and thighs on the seat.
     """
 
-    kind: str = "floor"
+    floor_friction: float = 0.8
+    name: ClassVar[str] = "floor"
+
+    def __post_init__(self) -> None:
+        _positive(self, ("floor_friction",), "scene")
+
+
+@dataclass(frozen=True)
+class WallScene:
+    """The floor and a wall in +x for the hands.
+
+    Attributes:
+        wall: the wall's geometry.
+        floor_friction: Coulomb friction of the feet on the floor.
+        hand_friction: Coulomb friction of the hands on the wall.
+    """
+
     wall: WallConfig = WallConfig()
+    floor_friction: float = 0.8
+    hand_friction: float = 0.6
+    name: ClassVar[str] = "wall"
+
+    def __post_init__(self) -> None:
+        _positive(self, ("floor_friction", "hand_friction"), "scene")
+
+
+@dataclass(frozen=True)
+class ChairScene:
+    """The floor and a chair in -x, the robot sitting on it.
+
+    Attributes:
+        chair: the chair's geometry.
+        floor_friction: Coulomb friction of the feet on the floor.
+        hand_friction: Coulomb friction of the hands on the armrests.
+        seat_friction: Coulomb friction of the pelvis and thighs on the seat (and of the chair's legs and posts).
+    """
+
     chair: ChairConfig = ChairConfig()
     floor_friction: float = 0.8
     hand_friction: float = 0.6
     seat_friction: float = 0.6
+    name: ClassVar[str] = "chair"
 
     def __post_init__(self) -> None:
-        if self.kind not in SCENE_KINDS:
-            raise SceneError(f"unknown scene {self.kind!r} (known: {', '.join(SCENE_KINDS)})")
         _positive(self, ("floor_friction", "hand_friction", "seat_friction"), "scene")
 
 
-def scene_config(kind: str, **overrides: Any) -> SceneConfig:
-    """The default scene of a kind, with top-level fields overridden (unknown names raise `SceneError`)."""
-    known = {f.name for f in fields(SceneConfig)}
-    for key in overrides:
-        if key not in known:
-            raise SceneError(f"unknown scene key {key!r} (known: {', '.join(sorted(known))})")
-    return replace(SceneConfig(kind=kind), **overrides)
+Scene = FloorScene | WallScene | ChairScene
+"""The environment of a run: its type says what is in it (``isinstance(scene, ChairScene)``: a seat)."""
+
+SCENES: dict[str, type[FloorScene] | type[WallScene] | type[ChairScene]] = {
+    cls.name: cls for cls in (FloorScene, WallScene, ChairScene)
+}
+SCENE_KINDS = tuple(SCENES)
+
+
+def default_scene(kind: str) -> Scene:
+    """The scene named ``kind`` (one of `SCENE_KINDS`) with its defaults; `SceneError` for another name."""
+    if kind not in SCENES:
+        raise SceneError(f"unknown scene {kind!r} (known: {', '.join(SCENE_KINDS)})")
+    return SCENES[kind]()

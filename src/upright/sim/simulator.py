@@ -21,7 +21,7 @@ import numpy as np
 from upright.errors import SimulationError
 from upright.model import RobotModel
 from upright.sim.mjcf import PhysicsConfig, build_mjcf
-from upright.sim.scene import SceneConfig
+from upright.sim.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -118,7 +118,7 @@ class Simulator:
     def __init__(
         self,
         robot: RobotModel,
-        scene: SceneConfig,
+        scene: Scene,
         *,
         physics: PhysicsConfig | None = None,
         sensors: SensorConfig | None = None,
