@@ -23,6 +23,8 @@ class _Reads:
         method = getattr(type(self._section), name, None)
         if callable(method):  # a section's method reads its fields through the recorder too
             return functools.partial(method, self)
+        if isinstance(method, property):  # and so does a property
+            return method.fget(self)  # type: ignore[misc]
         self._seen.add(f"{self._prefix}.{name}")
         return getattr(self._section, name)
 
@@ -38,7 +40,9 @@ def _leaf_keys() -> set[str]:
 
 
 def _keys_read(name: str, *sets: str) -> set[str]:
-    scenario = load_scenario(name, ["run.duration=0.05", *sets])
+    """The keys read by building and running a scenario for 1 s: through its push, switch and settling (wall
+    0.74 s, chair 0.80 s; a section is the configuration of its stage, whose fields are read when it acts)."""
+    scenario = load_scenario(name, ["run.duration=1.0", *sets])
     seen: set[str] = set()
     for f in dataclasses.fields(Scenario):
         value = getattr(scenario, f.name)

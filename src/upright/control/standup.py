@@ -49,7 +49,7 @@ TORO's numbers, at a CoM speed near the paper's 0.44 m/s (see tests/test_dcm.py)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 import numpy as np
@@ -62,9 +62,14 @@ from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import SurfaceContact
 from upright.control.observer import CoMObserver, ObserverConfig
 from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
+from upright.errors import UprightError
 from upright.model import ModelTerms, RobotModel
 from upright.physics import GRAVITY
 from upright.records import record
+
+
+class StandUpError(UprightError):
+    """An impossible strategy parameter."""
 
 
 class Phase(StrEnum):
@@ -77,17 +82,20 @@ class Phase(StrEnum):
 PHASE_CODES = {Phase.BALANCE: 0, Phase.PUSH: 1, Phase.RISING: 2, Phase.STANDING: 3}
 
 
+CMP_LIMIT_FROM = {"off": None, "rising": Phase.RISING, "standing": Phase.STANDING}  # StandUpConfig.cmp_limit
+
+
 @dataclass(frozen=True)
 class StandUpConfig:
-    """Parameters of the strategy (paper values unless said).
+    """Parameters of the strategy (paper values unless said): the scenario's ``[strategy]`` section.
 
     Attributes:
         push_start: time of the standing-up command (s); the paper's 0.1 s.
         push_acceleration: K of (11) (m/s^2); 5.
         push_smoothing: K_t of (25) (s); 0.05.
         switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
-        elbow_threshold: detach a hand when its elbow is within this angle of straight (rad); 40 degrees.
-        elbow_extension: 0: the fixed ``elbow_threshold``, as printed. Else an arm counts as at the
+        elbow_threshold_deg: detach a hand when its elbow is within this angle of straight (degrees); 40.
+        elbow_extension: 0: the fixed ``elbow_threshold_deg``, as printed. Else an arm counts as at the
             singularity only once it has also extended by this fraction of its starting angle theta_0 from
             straight: its threshold is ``min(elbow_threshold, (1 - elbow_extension) theta_0)``, beyond the
             paper. With the wall far Talos's arms start 28-45 degrees from straight; the fixed threshold lets go
@@ -97,26 +105,23 @@ class StandUpConfig:
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
         settle_speed: CoM speed below which the robot counts as still (m/s).
         settle_time: how long it must stay still with the DCM inside the shrunk polygon (s).
-        x_off_ratio, x_th_ratio: x_off and x_th as fractions of x_cor (paper: 0.02 and 0.05 of 0.08 m).
-        observer: gains of (23)-(24).
+        x_off_ratio, x_th_ratio: x_off and x_th of (17) and (20) as fractions of x_cor (paper: 0.02 and 0.05
+            of 0.08 m).
         max_height_gain: the final height of (18) is capped at the nominal standing CoM height plus this (m).
             (18) follows the DCM and knows nothing of the legs: in the wall run it gives 0.94 m, above Talos's
             straight-leg CoM height (0.931 m), and the knees hit their limit (and singularity) at 0 rad.
         min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m).
-        cam: gains and rate limits of the whole-body motion optimizer (10).
-        cam_kd, cam_kp: K_d^l (1/s) and K_p^l (1/s^2) of (21).
-        switch_vrp_margin: None: (16)-(17) take the observer's VRP, as printed. A margin (m): they take it
-            clamped along x to the feet's support polygon shrunk by that margin (the CoP range the foot
-            contacts allow), the most the feet alone can hold once the hands (and the seat) let go at the
-            switch. Beyond the paper: with the hands' push still in the VRP, (17) fired with a DCM that the
-            feet could not bring back (Talos, wall, CoM 0.25 m: switch at DCM 0.071 m, the CoM stopped 0.10 m
-            ahead of the feet centre, beyond the usable CoP edge of 0.07 m, and fell forward).
-        standing_cop_margin: None, or the feet's CoP margin (m) from the moment the robot has settled: the
-            standing robot's feet stay flat with the CoP nearer their edges than the push needs (Talos rocks
-            onto its toes with 1 cm in the push, not when standing), beyond the paper.
-        cmp_limit: None, or the limit of the CoM wrench to what the feet can do (`upright.control.cmp`) that
-            the WBC applies from phase ``cmp_limit_from`` on (RISING: from the switch; STANDING: once settled),
-            beyond the paper.
+        switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
+            along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
+            allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
+            Beyond the paper: with the hands' push still in the VRP, (17) fired with a DCM that the feet could
+            not bring back (Talos, wall, CoM 0.25 m: switch at DCM 0.071 m, the CoM stopped 0.10 m ahead of
+            the feet centre, beyond the usable CoP edge of 0.07 m, and fell forward).
+        cmp_limit: from when the WBC limits the desired CoM wrench to what the feet can do
+            (`upright.control.cmp`), beyond the paper: ``"rising"`` from the switch, ``"standing"`` once
+            settled; ``"off"`` gives the QP the desired wrench as it is, as printed.
+        cmp_max_offset: how far beyond the CoP (m) that limit may move the CMP when the moment gives way.
+        cmp_dcm_gain: kappa, the DCM convergence that limit protects.
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
     """
@@ -125,7 +130,7 @@ class StandUpConfig:
     push_acceleration: float = 5.0
     push_smoothing: float = 0.05
     switch_horizon: float = 0.15
-    elbow_threshold: float = math.radians(40.0)
+    elbow_threshold_deg: float = 40.0
     elbow_extension: float = 0.0
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
@@ -134,17 +139,31 @@ class StandUpConfig:
     settle_time: float = 0.2
     x_off_ratio: float = 0.25
     x_th_ratio: float = 0.625
-    observer: ObserverConfig = field(default_factory=ObserverConfig)
     max_height_gain: float = 0.02
     min_height_drop: float = 0.06
-    switch_vrp_margin: float | None = None
-    standing_cop_margin: float | None = None
-    cmp_limit: CmpLimitConfig | None = None
-    cmp_limit_from: Phase = Phase.STANDING
-    cam: CamOptimizerConfig = field(default_factory=CamOptimizerConfig)
-    cam_kd: float = 20.0
-    cam_kp: float = 100.0
+    switch_vrp_on_feet: bool = False
+    cmp_limit: str = "off"
+    cmp_max_offset: float = CmpLimitConfig.max_offset
+    cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
     use_cam: bool = True
+
+    def __post_init__(self) -> None:
+        if self.cmp_limit not in CMP_LIMIT_FROM:
+            raise StandUpError(f"strategy.cmp_limit must be one of {', '.join(CMP_LIMIT_FROM)}, got {self.cmp_limit!r}")
+
+    @property
+    def elbow_threshold(self) -> float:
+        """``elbow_threshold_deg`` in radians."""
+        return math.radians(self.elbow_threshold_deg)
+
+    @property
+    def cmp_limit_from(self) -> Phase | None:
+        """The phase from which the CoM wrench is limited (None: never)."""
+        return CMP_LIMIT_FROM[self.cmp_limit]
+
+    @property
+    def cmp_limit_config(self) -> CmpLimitConfig:
+        return CmpLimitConfig(self.cmp_max_offset, self.cmp_dcm_gain)
 
 
 @dataclass(frozen=True)
@@ -180,10 +199,21 @@ class StandUp:
         q0: np.ndarray,
         config: StandUpConfig | None = None,
         dt: float = 0.001,
+        *,
+        observer: ObserverConfig | None = None,
+        cam: CamOptimizerConfig | None = None,
+        cam_gains: tuple[float, float] = (CamReferenceConfig.kd, CamReferenceConfig.kp),
+        standing_cop_margin: float | None = None,
     ) -> None:
+        """``observer``: the gains of (23)-(24); ``cam``: the motion optimizer (10); ``cam_gains``: K_d^l (1/s)
+        and K_p^l (1/s^2) of (21); ``standing_cop_margin``: None, or the feet's CoP margin (m) from the moment
+        the robot has settled (the standing robot's feet stay flat with the CoP nearer their edges than the
+        push needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper."""
         self.robot = robot
         self.wbc = wbc
         self.config = config or StandUpConfig()
+        self.cam_config = cam or CamOptimizerConfig()
+        self.standing_cop_margin = standing_cop_margin
         self.dt = dt
         self.q0 = np.array(q0, dtype=float)
         self.x0 = robot.com(self.q0)
@@ -194,7 +224,7 @@ class StandUp:
         self.x_cor = robot.spec.soles[0].x_cor
         self.x_off = self.config.x_off_ratio * self.x_cor
         self.x_th = self.config.x_th_ratio * self.x_cor
-        self.observer = CoMObserver(robot.mass, dt, self.config.observer)
+        self.observer = CoMObserver(robot.mass, dt, observer or ObserverConfig())
         self.phase = Phase.BALANCE
         self.events: dict[str, float | None] = {
             "push_start": None,
@@ -212,8 +242,11 @@ class StandUp:
         self.min_height = robot.standing_com_height - self.config.min_height_drop
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
         (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
-        margin = self.config.switch_vrp_margin
-        self._switch_vrp_x = None if margin is None else robot.support_box(margin)[0]
+        self._switch_vrp_x: tuple[float, float] | None = None
+        if self.config.switch_vrp_on_feet:  # the CoP range the feet's contacts allow
+            feet = [wbc.contacts[sole.name] for sole in robot.spec.soles]
+            margin = min(foot.cop_margin for foot in feet if isinstance(foot, SurfaceContact))
+            self._switch_vrp_x = robot.support_box(margin)[0]
         self._half_width = max(-y_lo, y_hi)
         self.final_height: float | None = None
         self._switch_time: float | None = None
@@ -232,12 +265,10 @@ class StandUp:
         self._elbow_threshold = {hand: self._detach_angle(float(self.q0[7 + j])) for hand, j in self._elbow.items()}
         self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * GRAVITY])
-        self.cam_reference = CamReference(
-            CamReferenceConfig(self.x_cor, self.x_off, self.x_th, self.config.cam_kd, self.config.cam_kp)
-        )
+        self.cam_reference = CamReference(CamReferenceConfig(self.x_cor, self.x_off, self.x_th, *cam_gains))
         all_arms = np.concatenate([self._arm_joints[h] for h in self._hands])
         self.cam_optimizer = CamOptimizer(
-            self._base_rotation0, self.q0[7:], all_arms, robot.position_lower, robot.position_upper, self.config.cam
+            self._base_rotation0, self.q0[7:], all_arms, robot.position_lower, robot.position_upper, self.cam_config
         )
         self._adopted: set[str] = set()
         self._last_optimized: WbcReference | None = None
@@ -357,7 +388,7 @@ class StandUp:
             self.cam_optimizer.adopt_waist(terms.base_rotation)
         adjusted = []
         for hand in self._hands:
-            if hand not in active and self.config.cam.adjust_arms:
+            if hand not in active and self.cam_config.adjust_arms:
                 if hand not in self._adopted:  # the double-support problem starts where the arm is
                     self.cam_optimizer.adopt_arms(terms.q[7:], self._arm_joints[hand])
                     self._adopted.add(hand)
@@ -412,7 +443,7 @@ class StandUp:
     def _start_rising(self, t: float, xi: np.ndarray, v: np.ndarray, terms: ModelTerms) -> None:
         self.phase = Phase.RISING
         if self.config.cmp_limit_from is Phase.RISING:
-            self.wbc.set_cmp_limit(self.config.cmp_limit)
+            self.wbc.set_cmp_limit(self.config.cmp_limit_config)
         self.events["switch"] = t
         self._switch_time = t
         z_f = dcm.final_height(float(xi[2]), float(v[2]), self.alpha)  # (18)
@@ -452,14 +483,14 @@ class StandUp:
     def _stand_on_feet(self) -> None:
         """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin; the CoM wrench
         limited to what they can do, unless that began at the switch)."""
-        margin = self.config.standing_cop_margin
+        margin = self.standing_cop_margin
         if margin is not None:
             for sole in self.robot.spec.soles:
                 contact = self.wbc.contacts[sole.name]
                 assert isinstance(contact, SurfaceContact)
                 contact.set_cop_margin(margin)
         if self.config.cmp_limit_from is Phase.STANDING:
-            self.wbc.set_cmp_limit(self.config.cmp_limit)
+            self.wbc.set_cmp_limit(self.config.cmp_limit_config)
 
     def _push_acceleration(self, t: float) -> float:
         """(11) smoothed by (25)."""

@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
-from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import ContactConfig
-from upright.control.standup import Phase, StandUp, StandUpConfig
+from upright.control.standup import StandUp
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.control.wrench_qp import QpStatus
 from upright.errors import SceneError
@@ -73,35 +72,16 @@ def _wbc(robot: RobotModel, s: Scenario, scene: Scene) -> PassivityWbc:
 
 
 def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> StandUp:
-    wbc = _wbc(robot, s, scene)
-    st = s.strategy
-    config = StandUpConfig(
-        push_start=st.push_start,
-        push_acceleration=st.push_acceleration,
-        push_smoothing=st.push_smoothing,
-        switch_horizon=st.switch_horizon,
-        elbow_threshold=math.radians(st.elbow_threshold_deg),
-        elbow_extension=st.elbow_extension,
-        hand_release_time=st.hand_release_time,
-        seat_release_time=st.seat_release_time,
-        switch_vrp_margin=s.contact.foot_cop_margin if st.switch_vrp_on_feet else None,
-        standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
-        cmp_limit=None if st.cmp_limit == "off" else CmpLimitConfig(st.cmp_max_offset, st.cmp_dcm_gain),
-        cmp_limit_from=Phase.RISING if st.cmp_limit == "rising" else Phase.STANDING,
-        use_cam=st.use_cam,
-        cam=s.cam.optimizer_config(),
-        cam_kd=s.cam.reference_kd,
-        cam_kp=s.cam.reference_kp,
-        posture_time=st.posture_time,
-        settle_speed=st.settle_speed,
-        settle_time=st.settle_time,
-        x_off_ratio=st.x_off_ratio,
-        x_th_ratio=st.x_th_ratio,
-        max_height_gain=st.max_height_gain,
-        min_height_drop=st.min_height_drop,
+    return StandUp(
+        robot,
+        _wbc(robot, s, scene),
+        q0,
+        s.strategy,
         observer=s.observer.observer_config(),
+        cam=s.cam.optimizer_config(),
+        cam_gains=(s.cam.reference_kd, s.cam.reference_kp),
+        standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
     )
-    return StandUp(robot, wbc, q0, config)
 
 
 def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> None:

@@ -19,8 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from upright.control.cam import CamOptimizerConfig
-from upright.control.cmp import CmpLimitConfig
+from upright.control.cam import CamOptimizerConfig, CamReferenceConfig
 from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
@@ -30,7 +29,6 @@ from upright.sim.scene import SCENE_KINDS, ChairConfig, ChairScene, WallConfig
 from upright.sim.simulator import SensorConfig
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
-CMP_LIMIT_FROM = ("off", "rising", "standing")  # strategy.cmp_limit
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
 HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
 MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
@@ -118,45 +116,6 @@ class ContactSection:
 
 
 @dataclass(frozen=True)
-class StrategySection:
-    """The strategy's parameters (see `upright.control.standup.StandUpConfig`). ``switch_vrp_on_feet``: the
-    switch (16)-(17) takes the VRP clamped to the feet's usable CoP range (``contact.foot_cop_margin`` inside
-    the soles), beyond the paper; false runs (16) as printed, with the observer's VRP. ``cmp_limit``: from
-    the switch on (``"rising"``) or once the robot has settled (``"standing"``), the WBC's desired CoM wrench
-    is limited to what the feet can do (the CoP at the usable edge, the moment kept unless the DCM needs the
-    force, by at most ``cmp_max_offset`` (m) of CMP-CoP offset; ``cmp_dcm_gain`` the DCM convergence it
-    protects; `upright.control.cmp`), beyond the paper; ``"off"`` gives the QP the desired wrench as it is.
-    ``elbow_extension``: an arm lets go at the singularity once within ``elbow_threshold_deg`` of straight and
-    extended by at least this fraction of its starting angle from straight, beyond the paper; 0 keeps the
-    fixed threshold (an arm that starts within it lets go at the push's first tick). ``posture_time`` (s): the
-    torso, waist and free arms' return to the standing pose; ``settle_speed`` (m/s) and ``settle_time`` (s): when
-    the robot counts as standing still (phase standing); ``x_off_ratio`` and ``x_th_ratio``: x_off and x_th of
-    (17) and (20) as fractions of x_cor (the paper: 0.02 and 0.05 of 0.08 m); ``max_height_gain`` and
-    ``min_height_drop`` (m): the final height of (18) clipped to the standing CoM height plus or minus them."""
-
-    push_start: float = StandUpConfig.push_start
-    push_acceleration: float = StandUpConfig.push_acceleration
-    push_smoothing: float = StandUpConfig.push_smoothing
-    switch_horizon: float = StandUpConfig.switch_horizon
-    elbow_threshold_deg: float = math.degrees(StandUpConfig.elbow_threshold)
-    elbow_extension: float = StandUpConfig.elbow_extension
-    hand_release_time: float = StandUpConfig.hand_release_time
-    seat_release_time: float = StandUpConfig.seat_release_time
-    posture_time: float = StandUpConfig.posture_time
-    settle_speed: float = StandUpConfig.settle_speed
-    settle_time: float = StandUpConfig.settle_time
-    x_off_ratio: float = StandUpConfig.x_off_ratio
-    x_th_ratio: float = StandUpConfig.x_th_ratio
-    max_height_gain: float = StandUpConfig.max_height_gain
-    min_height_drop: float = StandUpConfig.min_height_drop
-    switch_vrp_on_feet: bool = False
-    cmp_limit: str = "off"
-    cmp_max_offset: float = CmpLimitConfig.max_offset
-    cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
-    use_cam: bool = StandUpConfig.use_cam
-
-
-@dataclass(frozen=True)
 class CamSection:
     """The whole-body motion optimizer (see `upright.control.cam.CamOptimizerConfig`): the posture gains K_p
     of (10) (1/s), the rate limits of the waist and arms (rad/s); ``weight``: negative keeps (9) an
@@ -171,8 +130,8 @@ class CamSection:
     arm_rate_limit: float = CamOptimizerConfig.arm_rate_limit
     weight: float = -1.0
     arms: bool = True
-    reference_kd: float = StandUpConfig.cam_kd
-    reference_kp: float = StandUpConfig.cam_kp
+    reference_kd: float = CamReferenceConfig.kd
+    reference_kp: float = CamReferenceConfig.kp
 
     def optimizer_config(self) -> CamOptimizerConfig:
         return CamOptimizerConfig(
@@ -305,7 +264,7 @@ class Scenario:
     scene: SceneSection = field(default_factory=SceneSection)
     initial: InitialSection = field(default_factory=InitialSection)
     contact: ContactSection = field(default_factory=ContactSection)
-    strategy: StrategySection = field(default_factory=StrategySection)
+    strategy: StandUpConfig = field(default_factory=StandUpConfig)
     wbc: WbcSection = field(default_factory=WbcSection)
     cam: CamSection = field(default_factory=CamSection)
     observer: ObserverSection = field(default_factory=ObserverSection)
@@ -399,10 +358,6 @@ class Scenario:
             if below or above:
                 interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
                 raise ScenarioError(f"{self.name}: {key} must be in {interval}, got {value:g}")
-        if st.cmp_limit not in CMP_LIMIT_FROM:
-            raise ScenarioError(
-                f"{self.name}: strategy.cmp_limit must be one of {', '.join(CMP_LIMIT_FROM)}, got {st.cmp_limit!r}"
-            )
         if sc.friction_cone not in FRICTION_CONES:
             raise ScenarioError(
                 f"{self.name}: scene.friction_cone must be one of {', '.join(FRICTION_CONES)}, got {sc.friction_cone!r}"
