@@ -65,7 +65,10 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("initial.hand_x=0.0", r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)"),
+        (
+            "initial.hand_x_from_com=false initial.hand_x=0.0",
+            r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)",
+        ),
         ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
         # The sitting posture's arms are at their limits already: a higher seat cannot be reached, and the
         # refusal names the joints that the solver left at their limits (which of the arms' joints depends on
@@ -78,14 +81,16 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
 )
 def test_hands_or_thighs_off_the_chair_or_out_of_reach_are_refused(override: str, message: str) -> None:
     with pytest.raises(ScenarioError, match=message):
-        build(load_scenario("chair", [override]))
+        build(load_scenario("chair", override.split()))
 
 
 def test_a_start_3_cm_nearer_the_feet_is_found_with_the_hands_where_asked() -> None:
     """CoM 3 cm nearer the feet than the default, the hands at initial.hand_x and no search along the armrests:
     the forearms vertical put the shoulders and wrists near their limits, where the inverse kinematics' exact
     steps cycle short of the targets; its Levenberg-Marquardt refinement finds the posture, and it is held."""
-    built = build(load_scenario("chair", ["initial.com_x=-0.17", "initial.hand_x_search=0", "run.duration=0.05"]))
+    overrides = ["initial.com_x=-0.17", "initial.hand_x_from_com=false", "initial.hand_x=-0.2"]
+    overrides.append("initial.hand_x_search=0")
+    built = build(load_scenario("chair", overrides))
     assert built.notes == ()
     hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
     np.testing.assert_allclose([p[0] for p in hands], -0.2, atol=1e-4)
@@ -100,7 +105,7 @@ def test_a_hand_placement_that_cannot_hold_moves_along_the_armrests(monkeypatch)
     original = build_module._posture
 
     def refuse_at_default(robot, s, scene, hand_x):
-        if abs(hand_x - s.initial.hand_x) < 1e-9:
+        if abs(hand_x - (s.initial.com_x + s.initial.hand_x)) < 1e-9:  # beside the hips, the scenario's
             raise InfeasibleStart("chair: refused here on purpose")
         return original(robot, s, scene, hand_x)
 
@@ -114,3 +119,16 @@ def test_a_hand_placement_that_cannot_hold_moves_along_the_armrests(monkeypatch)
         build(load_scenario("chair", ["initial.hand_x_search=0"]))
     monkeypatch.undo()
     assert build(load_scenario("chair", ["run.duration=0.05"])).notes == ()  # the default needs no search
+
+
+def test_with_hand_x_from_com_the_hands_go_beside_the_hips_wherever_the_com_starts() -> None:
+    """The chair's hands at ``initial.hand_x`` from the CoM: 6 cm nearer the feet than the default, both hands
+    6 cm nearer too; at -0.10 m, beyond the armrests' front end (-0.11 m), they stop 2 cm short of it and the
+    run says so. (With the hands left at -0.20 m Talos falls backward from -0.14 m; with them beside the hips
+    it stands up: README, Sweeps.)"""
+    for com_x, hand_x, note in ((-0.14, -0.14, False), (-0.10, -0.13, True)):
+        built = build(load_scenario("chair", [f"initial.com_x={com_x}", "initial.hand_x_search=0"]))
+        hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
+        np.testing.assert_allclose([p[0] for p in hands], hand_x, atol=1e-4)
+        np.testing.assert_allclose(built.robot.com(built.q0)[0], com_x, atol=1e-4)
+        assert (len(built.notes) == 1 and "at the armrests' end" in built.notes[0]) == note, built.notes

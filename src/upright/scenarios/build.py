@@ -155,14 +155,18 @@ def held_posture(
     tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
     and over the bars); the first refusal is raised when none holds."""
     i = s.initial
-    placements = [i.hand_x]
+    target = i.hand_x
     if isinstance(scene, ChairScene):
         c = scene.chair
-        back, front = c.armrest_front - c.armrest_length, c.armrest_front
+        back, front = c.armrest_front - c.armrest_length + ARMREST_END, c.armrest_front - ARMREST_END
+        target = armrest_hand_x(s, c)
+        placements = [target]
         steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
         for k in range(1, steps + 1):
-            placements += [x for x in (i.hand_x - k * HAND_SEARCH_STEP, i.hand_x + k * HAND_SEARCH_STEP)
-                           if back + 0.02 < x < front - 0.02]  # fmt: skip
+            placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP)
+                           if back < x < front]  # fmt: skip
+    else:
+        placements = [target]
     first: InfeasibleStart | None = None
     for hand_x in placements:
         try:
@@ -174,10 +178,15 @@ def held_posture(
             first = first or exc
             continue
         notes: tuple[str, ...] = ()
-        if hand_x != i.hand_x:
+        if hand_x != target:
             notes = (
                 f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
-                f"initial.hand_x = {i.hand_x:g} m ({first})",
+                f"x = {target:.2f} m ({first})",
+            )
+        elif i.hand_x_from_com and target != i.com_x + i.hand_x:
+            notes = (
+                f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.hand_x = "
+                f"{i.com_x + i.hand_x:.2f} m is beyond it",
             )
         return posture, notes
     assert first is not None
@@ -185,6 +194,20 @@ def held_posture(
         tried = ", ".join(f"{x:.2f}" for x in placements)
         raise InfeasibleStart(f"{first} (the hands were also tried at x = {tried} m along the armrests)")
     raise first
+
+
+ARMREST_END = 0.02  # m: the hands' contact points stay this far from the armrests' ends
+
+
+def armrest_hand_x(s: Scenario, chair: ChairConfig) -> float:
+    """Where along x the hands first go on the armrests (m, world): ``initial.hand_x``, or with
+    ``initial.hand_x_from_com`` that far from ``initial.com_x`` and within the armrests (`ARMREST_END` from
+    their ends)."""
+    i = s.initial
+    if not i.hand_x_from_com:
+        return i.hand_x
+    back, front = chair.armrest_front - chair.armrest_length + ARMREST_END, chair.armrest_front - ARMREST_END
+    return min(max(i.com_x + i.hand_x, back), front)
 
 
 def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
@@ -261,7 +284,7 @@ def scene_of(s: Scenario) -> WallScene | ChairScene:
     except SceneError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
     back, front = chair.armrest_front - chair.armrest_length, chair.armrest_front
-    if not back < s.initial.hand_x < front:
+    if not s.initial.hand_x_from_com and not back < s.initial.hand_x < front:
         raise ScenarioError(
             f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "
             f"(x from {back:g} to {front:g} m)"

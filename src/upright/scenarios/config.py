@@ -84,9 +84,11 @@ class SceneSection:
 class InitialSection:
     """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are
     ``hand_spacing`` apart along y, on the wall at ``hand_height``, or on the chair's armrests at x =
-    ``hand_x`` (the height is then the armrests'). On a chair, when no posture reaches or holds the hands at
-    ``hand_x``, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
-    steps, nearest first (0: only ``hand_x``); the run says where they went. ``forearms_vertical``: on the
+    ``hand_x`` (the height is then the armrests'), or with ``hand_x_from_com`` at ``hand_x`` from ``com_x``
+    (kept on the armrests, 2 cm from their ends): the hands beside the hips wherever the CoM starts, one
+    sitting posture for every start of a sweep of ``com_x``. On a chair, when no posture reaches or holds the
+    hands there, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
+    steps, nearest first (0: only there); the run says where they went. ``forearms_vertical``: on the
     armrests, each forearm points straight down to its hand (Talos's: the push goes along it); false leaves
     the forearms' direction to the posture (with vertical forearms G1's arms reached no armrest 0.40-0.50 m
     high from a 0.28 m seat)."""
@@ -95,6 +97,7 @@ class InitialSection:
     hand_height: float = 1.1
     hand_spacing: float = 0.6
     hand_x: float = -0.2
+    hand_x_from_com: bool = False
     hand_x_search: float = 0.12
     forearms_vertical: bool = True
 
