@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from upright.scenarios import ScenarioError, load_scenario
-from upright.scenarios.build import build
+from upright.scenarios.build import MIN_SEAT_OVERLAP, build
 from upright.scenarios.config import InfeasibleStart
 from upright.scenarios.run import run_scenario
 
@@ -69,7 +69,7 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
             "initial.hand_x_from_com=false initial.hand_x=0.0",
             r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)",
         ),
-        ("scene.seat_front=-0.2", r"the thigh 'left_thigh' reaches x from .* beyond the seat"),
+        ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
         # The sitting posture's arms are at their limits already: a higher seat cannot be reached, and the
         # refusal names the joints that the solver left at their limits (which of the arms' joints depends on
         # the floating-point path of the solver: arm_left_1 on one machine, arm_left_4 and arm_right_1 on another).
@@ -132,3 +132,19 @@ def test_with_hand_x_from_com_the_hands_go_beside_the_hips_wherever_the_com_star
         np.testing.assert_allclose([p[0] for p in hands], hand_x, atol=1e-4)
         np.testing.assert_allclose(built.robot.com(built.q0)[0], com_x, atol=1e-4)
         assert (len(built.notes) == 1 and "at the armrests' end" in built.notes[0]) == note, built.notes
+
+
+def test_a_thigh_beyond_the_seat_s_front_edge_rests_on_the_seat_behind_it() -> None:
+    """Seat front 5 cm nearer the feet than the thighs reach: each thigh's contact rectangle (the WBC's CoP
+    range for it) is cut where it crosses the edge, so the part it keeps lies on the seat, up to the edge; the
+    spec's rectangle is left as it is."""
+    built = build(load_scenario("chair", ["scene.seat_front=-0.2", "initial.hand_x_search=0"]))
+    robot, front = built.robot, built.sim.scene.chair.seat_front
+    for spec in robot.spec.seat:
+        cut = built.controller.wbc.contacts[spec.name].sole
+        assert cut.x_range != spec.x_range and cut.y_range == spec.y_range
+        placement = robot.frame_placement(built.q0, spec.name)
+        kept = [(placement * np.array([x, y, 0.0]))[0] for x, y in cut.corners]
+        whole = [(placement * np.array([x, y, 0.0]))[0] for x, y in spec.corners]
+        assert max(kept) == pytest.approx(front, abs=1e-9) and front < max(whole)
+        assert (cut.x_range[1] - cut.x_range[0]) / (spec.x_range[1] - spec.x_range[0]) > MIN_SEAT_OVERLAP

@@ -3,7 +3,7 @@ time-varying reference and releases contacts on schedule."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +11,7 @@ import numpy as np
 from upright.control.contacts import Contact, ContactConfig, PointContact, SurfaceContact
 from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
 from upright.model import ModelTerms, RobotModel
+from upright.robots.spec import SoleSpec
 
 
 def foot_contacts(robot: RobotModel, config: ContactConfig) -> list[Contact]:
@@ -23,9 +24,12 @@ def hand_contacts(robot: RobotModel, normal: np.ndarray, config: ContactConfig) 
     return [PointContact(hand.name, normal, config) for hand in robot.spec.hands]
 
 
-def seat_contacts(robot: RobotModel, config: ContactConfig) -> list[Contact]:
-    """The robot's seat surfaces (`RobotSpec.seat`, e.g. the backs of the thighs) as surface contacts."""
-    return [SurfaceContact(seat.name, seat, config) for seat in robot.spec.seat]
+def seat_contacts(
+    robot: RobotModel, config: ContactConfig, surfaces: Sequence[SoleSpec] | None = None
+) -> list[Contact]:
+    """The robot's seat surfaces (`RobotSpec.seat`, e.g. the backs of the thighs) as surface contacts; or
+    ``surfaces``, the same frames with their rectangles cut to where they lie on the seat."""
+    return [SurfaceContact(seat.name, seat, config) for seat in (robot.spec.seat if surfaces is None else surfaces)]
 
 
 @dataclass(frozen=True)

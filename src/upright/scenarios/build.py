@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from upright.model import RobotModel
 from upright.physics import GRAVITY
 from upright.posture import PostureError, PostureSolution, chair_sit_posture, wall_lean_posture
 from upright.robots import get_robot_spec
+from upright.robots.spec import SoleSpec
 from upright.scenarios.config import HAND_SEARCH_STEP, InfeasibleStart, Scenario, ScenarioError
 from upright.sim.mjcf import PhysicsConfig
 from upright.sim.scene import CHAIR_LEG, ChairConfig, ChairScene, Scene, WallConfig, WallScene
@@ -56,13 +57,14 @@ def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig, ContactC
     return feet, hands, seat
 
 
-def _wbc(robot: RobotModel, s: Scenario, scene: Scene) -> PassivityWbc:
-    """A WBC with the scenario's initial contacts: both feet and both hands, on the wall or on the armrests;
-    on a chair also the seat surfaces (the backs of the thighs)."""
+def _wbc(robot: RobotModel, s: Scenario, scene: Scene, q0: np.ndarray) -> PassivityWbc:
+    """A WBC with the scenario's initial contacts in the posture ``q0``: both feet and both hands, on the wall
+    or on the armrests; on a chair also the seat surfaces (the backs of the thighs), as far as they lie on it."""
     feet, hands, seat = contact_configs(s)
     contacts = foot_contacts(robot, feet)
     if isinstance(scene, ChairScene):
-        contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat)
+        surfaces = seat_surfaces_on_the_chair(robot, q0, s, scene.chair)
+        contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat, surfaces)
     else:
         contacts += hand_contacts(robot, WALL_NORMAL, hands)
     wbc = PassivityWbc(robot, s.wbc.wbc_config(robot.mass, robot.standing_inertia))
@@ -74,7 +76,7 @@ def _wbc(robot: RobotModel, s: Scenario, scene: Scene) -> PassivityWbc:
 def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> StandUp:
     return StandUp(
         robot,
-        _wbc(robot, s, scene),
+        _wbc(robot, s, scene, q0),
         q0,
         s.strategy,
         observer=s.observer.observer_config(),
@@ -86,7 +88,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) ->
 
 def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> None:
     """Refuse an initial posture that the contacts and torque limits cannot hold at rest, naming the limit."""
-    wbc = _wbc(robot, s, scene)
+    wbc = _wbc(robot, s, scene, q0)
     terms = robot.update(q0, np.zeros(robot.nv))
     result = wbc.command(terms, WbcReference.hold(terms.com, terms.base_rotation, q0[7:]), 0.0)
     error = result.qp.com_wrench - result.desired_wrench
@@ -172,7 +174,7 @@ def held_posture(
         try:
             posture = _posture(robot, s, scene, hand_x)
             if isinstance(scene, ChairScene):
-                check_on_the_chair(robot, posture.q, s, scene.chair)
+                seat_surfaces_on_the_chair(robot, posture.q, s, scene.chair)
             check_static_feasibility(robot, posture.q, s, scene)
         except InfeasibleStart as exc:
             first = first or exc
@@ -210,18 +212,41 @@ def armrest_hand_x(s: Scenario, chair: ChairConfig) -> float:
     return min(max(i.com_x + i.hand_x, back), front)
 
 
-def check_on_the_chair(robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig) -> None:
-    """Refuse a sitting posture whose seat surfaces are not over the chair's seat (the controller would lean on
-    air)."""
+MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
+
+
+def seat_surfaces_on_the_chair(
+    robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig
+) -> tuple[SoleSpec, ...]:
+    """The seat surfaces (`RobotSpec.seat`) of the sitting posture ``q0`` cut to the part that lies on the
+    chair's seat: on a low seat the knees rise and a thigh reaches beyond the seat's front edge, where it
+    rests on the seat behind the edge only, so its contact rectangle (the CoP range of the WBC's seat contact)
+    ends at the edge. Refuses a posture with a surface beyond the seat's back edge, along no horizontal line
+    through the seat's front, or with less than `MIN_SEAT_OVERLAP` of its length on the seat (the controller
+    would lean on air)."""
     back, front = chair.seat_back, chair.seat_front
+    surfaces = []
     for seat in robot.spec.seat:
         placement = robot.frame_placement(q0, seat.name)
-        xs = [(placement * np.array([x, y, 0.0]))[0] for x, y in seat.corners]
-        if min(xs) < back or max(xs) > front:
+        xs = [float((placement * np.array([x, y, 0.0]))[0]) for x, y in seat.corners]
+        surfaces.append(seat)
+        if back <= min(xs) and max(xs) <= front:
+            continue
+        along, across = placement.rotation[0, :2]  # d(world x) / d(local x), d(world x) / d(local y)
+        (x0, x1), (y0, y1) = seat.x_range, seat.y_range
+        cut = x0, x1
+        if back <= min(xs) and abs(along) > 0.5:  # the front edge cuts the surface across its length
+            reach = placement.translation[0] + max(across * y0, across * y1)  # the world x of local x = 0, worst y
+            edge = float((front - reach) / along)
+            cut = (x0, min(x1, edge)) if along > 0.0 else (max(x0, edge), x1)
+        if cut[1] - cut[0] < MIN_SEAT_OVERLAP * (x1 - x0):
             raise InfeasibleStart(
-                f"{s.name}: the thigh {seat.name!r} reaches x from {min(xs):.3f} to {max(xs):.3f} m, beyond the seat "
-                f"(x from {back:g} to {front:g} m); move scene.seat_front"
+                f"{s.name}: the thigh {seat.name!r} reaches x from {min(xs):.3f} to {max(xs):.3f} m, "
+                f"{'beyond' if min(xs) < back else 'less than half of it on'} the seat (x from {back:g} to "
+                f"{front:g} m); move scene.seat_front"
             )
+        surfaces[-1] = replace(seat, x_range=cut)
+    return tuple(surfaces)
 
 
 MAX_START_PENETRATION = 0.005  # m: a start with a body deeper in the scene is thrown out of it at the first step
