@@ -160,7 +160,7 @@ def held_posture(
     target = i.hand_x
     if isinstance(scene, ChairScene):
         c = scene.chair
-        back, front = c.armrest_front - c.armrest_length + ARMREST_END, c.armrest_front - ARMREST_END
+        back, front = _hand_range(c)
         target = armrest_hand_x(s, c)
         placements = [target]
         steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
@@ -208,8 +208,13 @@ def armrest_hand_x(s: Scenario, chair: ChairConfig) -> float:
     i = s.initial
     if not i.hand_x_from_com:
         return i.hand_x
-    back, front = chair.armrest_front - chair.armrest_length + ARMREST_END, chair.armrest_front - ARMREST_END
+    back, front = _hand_range(chair)
     return min(max(i.com_x + i.hand_x, back), front)
+
+
+def _hand_range(chair: ChairConfig) -> tuple[float, float]:
+    """The x range (m) along the armrests where the hands may go: `ARMREST_END` inside their ends."""
+    return chair.armrest_back + ARMREST_END, chair.armrest_front - ARMREST_END
 
 
 MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
@@ -308,7 +313,7 @@ def scene_of(s: Scenario) -> WallScene | ChairScene:
         )
     except SceneError as exc:
         raise ScenarioError(f"{s.name}: {exc}") from None
-    back, front = chair.armrest_front - chair.armrest_length, chair.armrest_front
+    back, front = chair.armrest_back, chair.armrest_front
     if not s.initial.hand_x_from_com and not back < s.initial.hand_x < front:
         raise ScenarioError(
             f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "

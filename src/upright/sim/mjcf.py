@@ -274,7 +274,7 @@ class MjcfBuilder:
                 size=_fmt(bar_half),
                 material="furniture",
             )
-            post = (c.armrest_front - c.armrest_length + half_leg, y, post_half_height)
+            post = (c.armrest_back + half_leg, y, post_half_height)
             self._env_geom(
                 world,
                 f"armrest_post_{side}",

@@ -81,6 +81,11 @@ class ChairConfig:
         """x of the seat's back edge (m)."""
         return self.seat_front - self.seat_depth * math.cos(self.seat_tilt)
 
+    @property
+    def armrest_back(self) -> float:
+        """x of the armrests' back end (m)."""
+        return self.armrest_front - self.armrest_length
+
     def seat_top(self, x: float) -> float:
         """Height of the seat's top face above the line x (m, world)."""
         return self.seat_height + (self.seat_front - x) * math.tan(self.seat_tilt)
