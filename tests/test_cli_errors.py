@@ -65,6 +65,8 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
      "initial.com_x must be in [-0.5, 0.5]"),
     ("huge wall distance", lambda t: ["run", "wall", "--set", "scene.wall_distance=1e10"],
      "scene.wall_distance must be in [0.2, 3]"),
+    ("unknown CMP limit phase", lambda t: ["run", "wall", "--set", "strategy.cmp_limit=bogus"],
+     "strategy.cmp_limit must be one of off, rising, standing, got 'bogus'"),
     ("unknown friction cone", lambda t: ["run", "wall", "--set", "scene.friction_cone=square"],
      "scene.friction_cone must be one of elliptic, pyramidal, got 'square'"),
     ("multi-line --set", lambda t: ["run", "wall", "--set", "initial.com_x=0.2\nrun.duration=1"],
