@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -33,3 +34,10 @@ def one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> No
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("upright: error: "), result.stderr
     assert pattern in lines[0], lines[0]
+
+
+def sigint_as_from_a_terminal() -> None:
+    """``preexec_fn`` of a child process that a test interrupts with SIGINT: its default disposition, as under
+    a terminal, also when the tests themselves run in the background, where the shell starts them with SIGINT
+    ignored (a child then inherits that, and Python keeps ignoring it: the interrupt would never arrive)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

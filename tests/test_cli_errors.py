@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cli_helpers import one_line_error, upright
+from cli_helpers import one_line_error, sigint_as_from_a_terminal, upright
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.run import record
@@ -125,7 +125,11 @@ def test_earlier_results_are_refused_then_replaced_whole_with_overwrite(tmp_path
 
 def _popen(*args: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "upright.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-m", "upright.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=sigint_as_from_a_terminal,
     )
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from cli_helpers import one_line_error, upright
+from cli_helpers import one_line_error, sigint_as_from_a_terminal, upright
 from upright.scenarios import load_scenario, read_scenario
 from upright.scenarios.config import ScenarioError
 from upright.sweep.grid import GridAxis
@@ -339,7 +339,8 @@ def test_map_marks_refused_cells_and_the_default(tmp_path: Path) -> None:
 def _sweep_in_background(out: Path, trials: int = 6) -> subprocess.Popen[str]:
     args = ("sweep", "wall", "--random", "lab", "--trials", str(trials), "--set", "run.duration=0.6", "--workers", "1")
     return subprocess.Popen([sys.executable, "-m", "upright.cli", *args, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=sigint_as_from_a_terminal)  # fmt: skip
 
 
 def _wait_for_rows(out: Path, proc: subprocess.Popen[str]) -> None:
