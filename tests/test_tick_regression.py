@@ -18,6 +18,8 @@ from upright.scenarios.build import build
 from upright.scenarios.run import record
 
 DATA = Path(__file__).parent / "data"
+# The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only.
+RECORDED_WITH = {"wall": [], "chair": ["cam.weight=-1", "cam.arms=true"], "wall-50n": []}
 GOLDEN = {"pyramidal": DATA / "golden_logs.npz", "elliptic": DATA / "golden_logs_elliptic.npz"}
 
 
@@ -33,7 +35,8 @@ def test_short_runs_match_the_logs_recorded_before_the_speedups(name: str, cone:
     installed = {package: importlib.metadata.version(package) for package in recorded}
     if installed != recorded:
         pytest.skip(f"recorded with {recorded}, installed {installed}: other versions' rounding differs")
-    log, _ = record(build(load_scenario(name, ["run.duration=1.0", f"scene.friction_cone={cone}"])))
+    overrides = ["run.duration=1.0", f"scene.friction_cone={cone}", *RECORDED_WITH[name]]
+    log, _ = record(build(load_scenario(name, overrides)))
     assert np.abs(log["q"][::20] - data[f"{name}/q"]).max() <= 1e-9
     assert np.abs(log["v"][::20] - data[f"{name}/v"]).max() <= 1e-7
     assert np.abs(log["tau"][::20] - data[f"{name}/tau"]).max() <= 1e-4
