@@ -131,6 +131,8 @@ def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
         WallConfig(distance=-1.0)
     with pytest.raises(SceneError, match="unknown scene"):
         default_scene("ramp")
+    with pytest.raises(SceneError, match="scene.seat_friction must be a positive number"):
+        ChairScene(seat_friction=0.0)
 
 
 def test_link_perturbation_is_seeded_bounded_and_per_link(talos: RobotModel) -> None:

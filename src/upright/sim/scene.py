@@ -114,8 +114,17 @@ class ChairConfig:
             raise SceneError("scene.chair.armrest_spacing must exceed armrest_width")
 
 
+class _Frictions:
+    """Checks that the friction coefficients a scene names in ``frictions`` are positive."""
+
+    frictions: ClassVar[tuple[str, ...]]
+
+    def __post_init__(self) -> None:
+        _positive(self, self.frictions, "scene")
+
+
 @dataclass(frozen=True)
-class FloorScene:
+class FloorScene(_Frictions):
     """The floor alone.
 
     Attributes:
@@ -124,13 +133,11 @@ class FloorScene:
 
     floor_friction: float = 0.8
     name: ClassVar[str] = "floor"
-
-    def __post_init__(self) -> None:
-        _positive(self, ("floor_friction",), "scene")
+    frictions = ("floor_friction",)
 
 
 @dataclass(frozen=True)
-class WallScene:
+class WallScene(_Frictions):
     """The floor and a wall in +x for the hands.
 
     Attributes:
@@ -143,13 +150,11 @@ class WallScene:
     floor_friction: float = 0.8
     hand_friction: float = 0.6
     name: ClassVar[str] = "wall"
-
-    def __post_init__(self) -> None:
-        _positive(self, ("floor_friction", "hand_friction"), "scene")
+    frictions = ("floor_friction", "hand_friction")
 
 
 @dataclass(frozen=True)
-class ChairScene:
+class ChairScene(_Frictions):
     """The floor and a chair in -x, the robot sitting on it.
 
     Attributes:
@@ -164,9 +169,7 @@ class ChairScene:
     hand_friction: float = 0.6
     seat_friction: float = 0.6
     name: ClassVar[str] = "chair"
-
-    def __post_init__(self) -> None:
-        _positive(self, ("floor_friction", "hand_friction", "seat_friction"), "scene")
+    frictions = ("floor_friction", "hand_friction", "seat_friction")
 
 
 Scene = FloorScene | WallScene | ChairScene
