@@ -157,25 +157,19 @@ def held_posture(
     tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
     and over the bars); the first refusal is raised when none holds."""
     i = s.initial
-    target = i.hand_x
+    target = armrest_hand_x(s, scene.chair) if isinstance(scene, ChairScene) else i.hand_x
+    placements = [target]
     if isinstance(scene, ChairScene):
-        c = scene.chair
-        back, front = _hand_range(c)
-        target = armrest_hand_x(s, c)
-        placements = [target]
+        back, front = _hand_range(scene.chair)
         steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
         for k in range(1, steps + 1):
             placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP)
                            if back < x < front]  # fmt: skip
-    else:
-        placements = [target]
     first: InfeasibleStart | None = None
     for hand_x in placements:
         try:
             posture = _posture(robot, s, scene, hand_x)
-            if isinstance(scene, ChairScene):
-                seat_surfaces_on_the_chair(robot, posture.q, s, scene.chair)
-            check_static_feasibility(robot, posture.q, s, scene)
+            check_static_feasibility(robot, posture.q, s, scene)  # its WBC's seat contacts refuse thighs off the seat
         except InfeasibleStart as exc:
             first = first or exc
             continue
