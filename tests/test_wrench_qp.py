@@ -8,7 +8,7 @@ import pytest
 
 from upright.control.balance import foot_contacts, hand_contacts
 from upright.control.contacts import ContactConfig
-from upright.control.wbc import PassivityWbc, WbcReference, _solve_sym3, rotational_spring
+from upright.control.wbc import PassivityWbc, WbcReference, rotational_spring, solve_sym3
 from upright.control.wrench_qp import QpStatus, WrenchDistribution
 from upright.model import RobotModel
 from upright.posture import wall_lean_posture
@@ -219,7 +219,8 @@ def test_closed_form_3x3_solve_matches_numpy() -> None:
     for _ in range(50):
         jac = rng.normal(size=(3, 7))
         a, b = jac @ jac.T, rng.normal(size=3)
-        np.testing.assert_allclose(_solve_sym3(a, b, 1e-8), np.linalg.solve(a + 1e-8 * np.eye(3), b), rtol=1e-9)
+        x = solve_sym3(a, b, 1e-8)
+        np.testing.assert_allclose(x, np.linalg.solve(a + 1e-8 * np.eye(3), b), rtol=1e-9)
 
 
 def test_a_released_contact_leaves_the_qp_and_can_come_back(talos: RobotModel) -> None:

@@ -25,12 +25,13 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import pinocchio as pin
 
 from upright.errors import RobotSpecError, SimulationError
+from upright.jit import kernel, matvec
 from upright.records import record
 from upright.robots.spec import HandSpec, RobotSpec, SoleSpec
 
@@ -147,13 +148,7 @@ class ModelTerms:
         """A of eq. (8), 3 x nv on ``(xdot_c, omega_b, qdot)``: the angular rows of A_g times T_c^{-1}, in closed
         form (`centroidal_block`): with P, Q its base-linear and base-angular columns, ``(P R^T, (Q - P R^T J_w)
         R^T, A_q - P R^T J_q)``; the first block vanishes (the CAM about the CoM ignores the CoM velocity)."""
-        ag, rt, jc = self.centroidal_map[3:], self.base_rotation.T, self.com_jacobian
-        p_rt = ag[:, :3] @ rt
-        out = np.empty(ag.shape)
-        out[:, :3] = p_rt
-        out[:, 3:6] = (ag[:, 3:6] - p_rt @ jc[:, 3:6]) @ rt
-        out[:, 6:] = ag[:, 6:] - p_rt @ jc[:, 6:]
-        return out
+        return _cam_matrix(self.centroidal_map, self.base_rotation, self.com_jacobian)
 
     @cached_property
     def _memo(self) -> dict[object, object]:
@@ -207,80 +202,154 @@ class ModelTerms:
     def from_centroidal_apply(self, x: FloatArray) -> FloatArray:
         """T_c^{-1} x, from paper coordinates to Pinocchio's nu: omega_local = R^T omega_b,
         v_local = R^T (xdot_c - J_w omega_local - J_q qdot) (`RobotModel.centroidal_block`)."""
-        rt, jc = self.base_rotation.T, self.com_jacobian
-        out = np.array(x, dtype=float)
-        out[3:6] = omega_local = rt @ x[3:6]
-        out[:3] = rt @ (x[:3] - jc[:, 3:6] @ omega_local - jc[:, 6:] @ x[6:])
-        return out
+        return _from_centroidal(self.base_rotation, self.com_jacobian, np.asarray(x, dtype=float))
 
     def from_centroidal_transpose_apply(self, f: FloatArray) -> FloatArray:
         """T_c^{-T} f: a generalized force on nu, expressed on the paper's coordinates. With g = R f_lin (the
         linear part, world-aligned): ``(g, R (f_ang - J_w^T g), f_q - J_q^T g)``, the transpose of
         `from_centroidal_apply`."""
-        r, jc = self.base_rotation, self.com_jacobian
-        g = r @ f[:3]
-        out = np.empty(len(f))
+        r = self.base_rotation
+        g = r.dot(f[:3])
+        out = f - g.dot(self.com_jacobian)  # (f_lin - R^T g = 0, f_ang - J_w^T g, f_q - J_q^T g)
         out[:3] = g
-        out[3:6] = r @ (f[3:6] - jc[:, 3:6].T @ g)
-        out[6:] = f[6:] - jc[:, 6:].T @ g
+        out[3:6] = r.dot(out[3:6])
         return out
 
 
-_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+@kernel
+def _cam_matrix(ag: FloatArray, rotation: FloatArray, com_jacobian: FloatArray) -> FloatArray:
+    """`ModelTerms.cam_matrix`: with P = A_g[3:, :3], ``(P R^T, (A_g[3:, 3:6] - P R^T J_w) R^T, A_q - P R^T J_q)``."""
+    nv = ag.shape[1]
+    p_rt = np.zeros((3, 3))  # P R^T
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                p_rt[i, j] += ag[3 + i, k] * rotation[j, k]
+    out = np.empty((3, nv))
+    for i in range(3):
+        for c in range(nv):
+            s = 0.0
+            for k in range(3):
+                s += p_rt[i, k] * com_jacobian[k, c]
+            out[i, c] = ag[3 + i, c] - s if c >= 3 else p_rt[i, c]
+    for i in range(3):  # the base-angular block, times R^T
+        row = out[i, 3:6].copy()
+        for j in range(3):
+            out[i, 3 + j] = row[0] * rotation[j, 0] + row[1] * rotation[j, 1] + row[2] * rotation[j, 2]
+    return out
 
 
-def _rotation_of(quaternion: FloatArray) -> FloatArray:
-    """The rotation matrix of a unit quaternion (x, y, z, w), in scalars: Eigen's formula, the one Pinocchio's
-    free-flyer joint uses for the base placement."""
-    x, y, z, w = quaternion.tolist()
+@kernel
+def _from_centroidal(rotation: FloatArray, com_jacobian: FloatArray, x: FloatArray) -> FloatArray:
+    """`ModelTerms.from_centroidal_apply`."""
+    out = x.copy()
+    for i in range(3):
+        out[3 + i] = rotation[0, i] * x[3] + rotation[1, i] * x[4] + rotation[2, i] * x[5]  # R^T omega_b
+        out[i] = 0.0
+    shifted = x[:3] - matvec(com_jacobian, out)  # xdot_c - J_w omega_local - J_q qdot
+    for i in range(3):
+        out[i] = rotation[0, i] * shifted[0] + rotation[1, i] * shifted[1] + rotation[2, i] * shifted[2]
+    return out
+
+
+@kernel
+def _tick_kinematics(
+    ag: FloatArray,
+    q: FloatArray,
+    v: FloatArray,
+    mass: float,
+    com: FloatArray,
+    joint_jacobians: FloatArray,
+    homogeneous: tuple[FloatArray, ...],
+    sizes: np.ndarray,
+    support: np.ndarray,
+) -> tuple[Any, ...]:
+    """What `RobotModel.update` derives from Pinocchio's terms, in one compiled pass: whether q and v are
+    finite, copies of A_g and the CoM
+    (Pinocchio's data is overwritten by the next tick), ``h_g = A_g nu``,
+    ``J_com = A_g[:3] / m`` and the CoM velocity ``h_g[:3] / m``; R_b from q's base quaternion (x, y, z, w) by
+    Eigen's formula, the one Pinocchio's free-flyer joint uses; and per contact (``sizes[i]`` rows, frame
+    placement ``homogeneous[i]``, ``support[i]`` 1 on the velocity coordinates that move it) its position and
+    rotation, its world-aligned Jacobian J_i at its origin p (Pinocchio's LOCAL_WORLD_ALIGNED: from the joints'
+    spatial Jacobians ``joint_jacobians``, the velocity of p is v_O - p x omega), Ad_i of (2) and J'_i = J_q -
+    (J[:, :3] R^T) J_q,com, where J[:, :3] R^T is the identity on a contact's linear rows and zero on its angular
+    ones (J[:, :3] = (R; 0) for every frame on the robot)."""
+    nv, rows = v.shape[0], sizes.sum()
+    finite = math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
+    ag, com = ag.copy(), com.copy()
+    hg = matvec(ag, v)
+    com_jac, com_velocity = ag[:3] / mass, hg[:3] / mass
+    x, y, z, w = q[3], q[4], q[5], q[6]
     tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
-    twx, twy, twz = tx * w, ty * w, tz * w
-    txx, txy, txz = tx * x, ty * x, tz * x
+    twx, twy, twz, txx, txy, txz = tx * w, ty * w, tz * w, tx * x, ty * x, tz * x
     tyy, tyz, tzz = ty * y, tz * y, tz * z
-    return np.array(
-        [
-            [1.0 - (tyy + tzz), txy - twz, txz + twy],
-            [txy + twz, 1.0 - (txx + tzz), tyz - twx],
-            [txz - twy, tyz + twx, 1.0 - (txx + tyy)],
-        ]
-    )
-
-
-_SKEW_MAP = np.array(
-    [[0, 0, 0, 1, 0, -1], [0, -1, 0, 0, 1, 0], [1, 0, -1, 0, 0, 0]], dtype=float
-)  # r -> (rz, -ry, -rz, rx, ry, -rx): the entries of -[r]x at _StackLayout.skew_index
+    rot = np.empty((3, 3))
+    rot[0, 0], rot[0, 1], rot[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    rot[1, 0], rot[1, 1], rot[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    rot[2, 0], rot[2, 1], rot[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+    k = len(homogeneous)
+    positions, rotations = np.empty((k, 3)), np.empty((k, 3, 3))
+    jac, adjoint, joint_jacobian = np.empty((rows, nv)), np.zeros((rows, 6)), np.empty((rows, nv - 6))
+    start = 0
+    for i in range(k):
+        for a in range(3):
+            positions[i, a] = homogeneous[i][a, 3]
+            for b in range(3):
+                rotations[i, a, b] = homogeneous[i][a, b]
+        px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
+        for c in range(nv):  # the joints' spatial Jacobians (world, at the origin) shifted to the frame
+            on = support[i, c]
+            wx, wy, wz = joint_jacobians[3, c], joint_jacobians[4, c], joint_jacobians[5, c]
+            jac[start, c] = on * (joint_jacobians[0, c] - (py * wz - pz * wy))
+            jac[start + 1, c] = on * (joint_jacobians[1, c] - (pz * wx - px * wz))
+            jac[start + 2, c] = on * (joint_jacobians[2, c] - (px * wy - py * wx))
+            if sizes[i] == 6:
+                jac[start + 3, c], jac[start + 4, c], jac[start + 5, c] = on * wx, on * wy, on * wz
+        dx, dy, dz = px - com[0], py - com[1], pz - com[2]
+        for a in range(sizes[i]):
+            adjoint[start + a, a] = 1.0
+        # -[x_i - x_c]x of (2)
+        adjoint[start, 4], adjoint[start, 5] = dz, -dy
+        adjoint[start + 1, 3], adjoint[start + 1, 5] = -dz, dx
+        adjoint[start + 2, 3], adjoint[start + 2, 4] = dy, -dx
+        for a in range(sizes[i]):
+            for c in range(nv - 6):
+                joint_jacobian[start + a, c] = jac[start + a, 6 + c] - (com_jac[a, 6 + c] if a < 3 else 0.0)
+        start += sizes[i]
+    return finite, ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian
 
 
 @dataclass(frozen=True)
 class _StackLayout:
-    """Where each contact's rows lie in a `ContactStack`, and the constant part of its adjoints."""
+    """Where each contact's rows lie in a `ContactStack`, and where its frame is in the model."""
 
     names: tuple[str, ...]
     slices: tuple[slice, ...]
     rows: dict[str, slice]
     size: int
-    adjoint_template: FloatArray  # the identity rows of every Ad_i
-    skew_index: FloatArray  # flat indices of the -[r]x entries of every Ad_i, 6 per contact, as _SKEW_MAP
-    linear_select: FloatArray  # rows x 3: the identity on every contact's linear rows, zero on its angular ones
+    sizes: np.ndarray  # per contact, its row count
+    support: np.ndarray  # contacts x nv: 1 on the velocity coordinates that move the contact's frame, else 0
 
     @staticmethod
-    def of(sizes: Mapping[str, int]) -> _StackLayout:
-        slices, start, template, index = [], 0, [], []
+    def of(model: pin.Model, frames: Mapping[str, int], sizes: Mapping[str, int]) -> _StackLayout:
+        """The layout of the contacts ``sizes`` (name -> rows, in stack order) with frame ids ``frames``."""
+        support = np.zeros((len(sizes), model.nv))
+        for k, name in enumerate(sizes):
+            for joint in model.supports[model.frames[frames[name]].parentJoint][1:]:  # the universe moves nothing
+                start = model.joints[joint].idx_v
+                support[k, start : start + model.joints[joint].nv] = 1.0
+        slices, start = [], 0
         for rows in sizes.values():
             slices.append(slice(start, start + rows))
-            template.append(np.eye(6)[:rows])
-            index += [(start + i) * 6 + j for i, j in ((0, 4), (0, 5), (1, 3), (1, 5), (2, 3), (2, 4))]
             start += rows
         names = tuple(sizes)
-        adjoint_template = np.vstack(template) if template else np.zeros((0, 6))
         return _StackLayout(
             names,
             tuple(slices),
             dict(zip(names, slices, strict=True)),
             start,
-            adjoint_template,
-            np.array(index, dtype=int),
-            adjoint_template[:, :3].copy(),
+            np.array([sizes[name] for name in names], dtype=np.int64),
+            support,
         )
 
 
@@ -352,7 +421,7 @@ class RobotModel:
         self._frame_ids = {name: model.getFrameId(name) for name in self.contact_specs}
         self._contact_rows = {n: 6 if isinstance(c, SoleSpec) else 3 for n, c in self.contact_specs.items()}
         self._lazy_data = model.createData()  # for what ModelTerms computes on first use, at its own (q, v)
-        self._layout = _StackLayout.of(self._contact_rows)
+        self._layout = _StackLayout.of(model, self._frame_ids, self._contact_rows)
         self._fids = [self._frame_ids[name] for name in self._layout.names]
         self._row_cache: dict[tuple[str, ...], np.ndarray | slice] = {}
 
@@ -492,39 +561,32 @@ class RobotModel:
         v = np.array(v, dtype=float)
         if q.shape != (self.nq,) or v.shape != (self.nv,):
             raise SimulationError(f"state sizes {q.shape}, {v.shape}; expected ({self.nq},), ({self.nv},)")
-        if not math.isfinite(float(q @ q + v @ v)):  # one reduction catches any NaN or Inf
-            raise SimulationError("state has NaN or Inf")
         model, data, layout = self.model, self.data, self._layout
-        ag = pin.ccrba(model, data, q, v).copy()  # A_g; also the joint placements and the CoM
+        ag_data = pin.ccrba(model, data, q, v)  # A_g; also the joint placements and the CoM
         pin.computeJointJacobians(model, data)  # from those placements
-        hg = ag @ v
-        com = data.com[0].copy()
-        com_jac = ag[:3] / self.mass
-        rot = _rotation_of(q[3:7])
-        homogeneous = np.array([pin.updateFramePlacement(model, data, fid).homogeneous for fid in self._fids])
-        positions = homogeneous[:, :3, 3]
-        jac = np.empty((layout.size, self.nv))
-        for fid, rows in zip(self._fids, layout.slices, strict=True):
-            jac[rows] = pin.getFrameJacobian(model, data, fid, _WORLD_ALIGNED)[: rows.stop - rows.start]
-        adjoint = layout.adjoint_template.copy()
-        adjoint.flat[layout.skew_index] = ((positions - com) @ _SKEW_MAP).ravel()  # -[x_i - x_c]x of (2)
+        placement = pin.updateFramePlacement
+        homogeneous = tuple([placement(model, data, fid).homogeneous for fid in self._fids])
+        finite, ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian = (
+            _tick_kinematics(ag_data, q, v, self.mass, data.com[0], data.J, homogeneous, layout.sizes, layout.support)
+        )
+        if not finite:  # Pinocchio computed on it, harmlessly; no terms are returned
+            raise SimulationError("state has NaN or Inf")
         stack = record(
             ContactStack,
             names=layout.names,
             rows=layout.rows,
             positions=positions,
-            rotations=homogeneous[:, :3, :3],
+            rotations=rotations,
             jacobian=jac,
             adjoint=adjoint,
-            # J T_c^{-1}'s joint columns: J_q - J[:, :3] R^T J_q,com with J[:, :3] = (R; 0) for every contact frame
-            joint_jacobian=jac[:, 6:] - layout.linear_select @ com_jac[:, 6:],
+            joint_jacobian=joint_jacobian,
         )
         return record(
             ModelTerms,
             q=q,
             v=v,
             com=com,
-            com_velocity=hg[:3] / self.mass,
+            com_velocity=com_velocity,
             com_jacobian=com_jac,
             centroidal_map=ag,
             centroidal_momentum=hg,

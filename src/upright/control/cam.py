@@ -34,9 +34,10 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from upright.control.motion import motion_solver
+from upright.jit import kernel
+from upright.linalg import cholesky, cholesky_solve
 from upright.model import ModelTerms
 from upright.records import record
 
@@ -135,15 +136,24 @@ class _Layout:
     no_rows: np.ndarray  # an empty constraint matrix (the rate limits are DAQP's simple bounds)
 
 
+@kernel
+def _unconstrained(hess: np.ndarray, grad: np.ndarray, limit: np.ndarray) -> tuple[bool, np.ndarray]:
+    """The minimizer of 1/2 x^T H x + g^T x by Cholesky, and whether it lies within ``|x| <= limit`` (False
+    also when H is not positive definite)."""
+    positive, low = cholesky(hess)
+    if not positive:
+        return False, grad
+    x = -cholesky_solve(low, grad.reshape(-1, 1))[:, 0]
+    return bool(np.all(np.abs(x) <= limit)), x
+
+
 def box_qp(hess: np.ndarray, grad: np.ndarray, limit: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """argmin 1/2 x^T H x + g^T x subject to |x| <= limit, H positive definite: the unconstrained minimizer when
     it lies within the limits (most ticks; a Cholesky solve), else DAQP's; ``fallback`` clipped to the limits if
     DAQP fails."""
-    factor, info = lapack.dpotrf(hess, lower=0, clean=0)
-    if info == 0:
-        x = -lapack.dpotrs(factor, grad)[0]
-        if np.all(np.abs(x) <= limit):
-            return x
+    inside, x = _unconstrained(hess, grad, limit)
+    if inside:
+        return x
     x, _, flag, _ = daqp.solve(hess, grad, np.zeros((0, len(grad))), limit, -limit)
     if flag != 1:
         return np.minimum(np.maximum(fallback, -limit), limit)
@@ -182,7 +192,7 @@ class CamOptimizer:
         # qdot = X [-Ad v_c; qdot_free] with X the damped pseudo-inverse of (3)'s matrix; only A_q X is needed
         left = motion_solver(terms, names, free).left_solve(a[:, 6:])
         out = np.empty((3, 6 + len(free)))
-        out[:, :6] = a[:, :6] - left[:, :rows] @ adjoint
+        out[:, :6] = a[:, :6] - left[:, :rows].dot(adjoint)
         out[:, 6:] = left[:, rows:]
         return out
 
@@ -207,8 +217,8 @@ class CamOptimizer:
         adjusted, unchanged, arm_idx, limit = layout.adjusted, layout.unchanged, layout.arm_index, layout.limit
         x_ref_dot = np.concatenate([com_velocity_ref, omega_ref, joint_velocity_ref[free]])[unchanged]
         a_a, a_u = abar[:, adjusted], abar[:, unchanged]
-        target = l_ref - a_u @ x_ref_dot  # (9)
-        rot_err = self.rotation @ pin.log3(self.rotation.T @ rotation_ref)  # x_a^ref - x_a^opt, world
+        target = l_ref - a_u.dot(x_ref_dot)  # (9)
+        rot_err = self.rotation.dot(pin.log3(self.rotation.T.dot(rotation_ref)))  # x_a^ref - x_a^opt, world
         desired = np.concatenate(
             [
                 omega_ref + c.waist_gain * rot_err,  # (10)
@@ -225,18 +235,19 @@ class CamOptimizer:
             relaxed = flag != 1
         if c.cam_weight is not None or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
             w = RELAXED_CAM_WEIGHT if relaxed else c.cam_weight
-            hess, grad = layout.eye + w * a_a.T @ a_a, -desired - w * a_a.T @ target
+            weighted = w * a_a.T
+            hess, grad = layout.eye + weighted.dot(a_a), -desired - weighted.dot(target)
             x = box_qp(hess, grad, limit, desired)
         x = np.asarray(x, dtype=float)
         omega = x[:3]
-        self.rotation = pin.exp3(omega * dt) @ self.rotation
+        self.rotation = pin.exp3(omega * dt).dot(self.rotation)
         qdot = np.zeros(len(self.arm_joints))
         qdot[arm_idx] = x[3:]
         # x_a^opt stays in the joint limits
         moved = np.minimum(np.maximum(self.arm_positions + dt * qdot, self._lower), self._upper)
         qdot = (moved - self.arm_positions) / dt
         self.arm_positions = moved
-        cam = a_a @ x + a_u @ x_ref_dot
+        cam = a_a.dot(x) + a_u.dot(x_ref_dot)
         residual = cam - l_ref
         return record(
             CamSolution,
@@ -247,7 +258,7 @@ class CamOptimizer:
             adjusted_arm_joints=np.asarray(adjusted_arms),
             cam=cam,
             cam_ref=l_ref.copy(),
-            equality_residual=math.sqrt(float(residual @ residual)),
+            equality_residual=math.sqrt(float(residual.dot(residual))),
             relaxed=relaxed,
         )
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from upright.errors import UprightError
+from upright.jit import kernel
 from upright.robots.spec import SoleSpec
 
 
@@ -127,6 +128,11 @@ class Contact:
         """``A`` of `rows`, for the contact frame's orientation ``rotation`` in the world."""
         raise NotImplementedError
 
+    def write_constraint_matrix(self, rotation: np.ndarray, out: np.ndarray, row: int, column: int) -> None:
+        """`constraint_matrix` written into ``out`` from ``(row, column)`` on (a QP's matrix, in place)."""
+        a = self.constraint_matrix(rotation)
+        out[row : row + a.shape[0], column : column + a.shape[1]] = a
+
     def normal_force(self, wrench: np.ndarray, rotation: np.ndarray) -> float:
         """The normal force (N) of a world-aligned wrench of this contact, whose frame has ``rotation``."""
         raise NotImplementedError
@@ -179,10 +185,29 @@ class SurfaceContact(Contact):
 
     def constraint_matrix(self, rotation: np.ndarray) -> np.ndarray:
         # the local rows act on (R^T f, R^T m): each half of a row times R^T
-        return (self._local.reshape(-1, 3) @ rotation.T).reshape(-1, 6)
+        out = np.empty_like(self._local)
+        _turn(self._local, rotation, out, 0, 0)
+        return out
+
+    def write_constraint_matrix(self, rotation: np.ndarray, out: np.ndarray, row: int, column: int) -> None:
+        _turn(self._local, rotation, out, row, column)
 
     def normal_force(self, wrench: np.ndarray, rotation: np.ndarray) -> float:
         return float(rotation[:, 2] @ wrench[:3])
+
+
+@kernel
+def _turn(local: np.ndarray, rotation: np.ndarray, out: np.ndarray, row: int, column: int) -> None:
+    """Rows on the local wrench (f, m) as rows on the world-aligned one, each half of a row times R^T, written
+    into ``out`` from ``(row, column)`` on."""
+    for i in range(local.shape[0]):
+        for half in (0, 3):
+            for j in range(3):
+                out[row + i, column + half + j] = (
+                    local[i, half] * rotation[j, 0]
+                    + local[i, half + 1] * rotation[j, 1]
+                    + local[i, half + 2] * rotation[j, 2]
+                )
 
 
 class PointContact(Contact):

@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg import lapack
+
+from upright.jit import kernel
+from upright.linalg import cholesky, cholesky_solve, gram
 
 THRESHOLD = 0.004
 """Singular values below this are damped (the units of the matrix; (3)'s is in m/rad and 1)."""
@@ -51,19 +53,11 @@ class DampedLeastSquares:
     def __init__(self, a: np.ndarray, threshold: float = THRESHOLD, damping: float = DAMPING) -> None:
         if threshold <= 0.0 or damping <= 0.0:
             raise ValueError("threshold and damping must be > 0")
-        self.a = a
+        self.a = np.ascontiguousarray(a, dtype=float)
         self._wide = a.shape[0] <= a.shape[1]
-        gram = a @ a.T if self._wide else a.T @ a
-        shifted = gram.copy()
-        shifted.flat[:: gram.shape[0] + 1] -= threshold**2
-        _, info = lapack.dpotrf(shifted, lower=0, clean=0, overwrite_a=1)
-        self._factor, self._svd = None, None
-        if info == 0:  # every singular value above the threshold: the exact minimum-norm least squares
-            factor, info = lapack.dpotrf(gram, lower=0, clean=0)
-            if info == 0:
-                self._factor = factor
-        if self._factor is None:
-            self._svd = _damped_svd(a, threshold, damping)
+        exact, factor = _exact_factor(self.a, self._wide, threshold * threshold)
+        self._factor: np.ndarray | None = factor if exact else None
+        self._svd = None if exact else _damped_svd(self.a, threshold, damping)
 
     @property
     def exact(self) -> bool:
@@ -77,9 +71,9 @@ class DampedLeastSquares:
             vt_t, gain, u_t = self._svd
             ub = u_t @ b
             return vt_t @ (gain[:, None] * ub if ub.ndim == 2 else gain * ub)
-        if self._wide:  # X = a^T G^-1
-            return self.a.T @ lapack.dpotrs(self._factor, b)[0]
-        return lapack.dpotrs(self._factor, self.a.T @ b)[0]  # X = G^-1 a^T
+        columns = np.ascontiguousarray(b, dtype=float)
+        x = _exact_solve(self.a, self._factor, columns if columns.ndim == 2 else columns[:, None], self._wide)
+        return x if columns.ndim == 2 else x[:, 0]
 
     def left_solve(self, c: np.ndarray) -> np.ndarray:
         """``c X`` (rows of ``c`` times the damped pseudo-inverse): for a few rows ``c`` cheaper than ``X``
@@ -88,9 +82,37 @@ class DampedLeastSquares:
             assert self._svd is not None  # one of the two is set
             vt_t, gain, u_t = self._svd
             return ((c @ vt_t) * gain) @ u_t
-        if self._wide:  # (G^-1 a c^T)^T
-            return lapack.dpotrs(self._factor, self.a @ c.T)[0].T
-        return lapack.dpotrs(self._factor, c.T)[0].T @ self.a.T  # (G^-1 c^T)^T a^T
+        return _exact_left_solve(self.a, self._factor, np.ascontiguousarray(c, dtype=float), self._wide)
+
+
+@kernel
+def _exact_factor(a: np.ndarray, wide: bool, shift: float) -> tuple[bool, np.ndarray]:
+    """The Cholesky factor of the smaller Gram matrix G of ``a`` when G - shift I is positive definite (every
+    singular value above the threshold, the module docstring), else (False, ...)."""
+    g = gram(a, wide)
+    shifted = g.copy()
+    for i in range(g.shape[0]):
+        shifted[i, i] -= shift
+    above, _ = cholesky(shifted)
+    if not above:
+        return False, g
+    return cholesky(g)
+
+
+@kernel
+def _exact_solve(a: np.ndarray, low: np.ndarray, b: np.ndarray, wide: bool) -> np.ndarray:
+    """``X b`` with X = a^T G^-1 (wide) or G^-1 a^T (tall), G = L L^T."""
+    if wide:
+        return np.ascontiguousarray(a.T).dot(cholesky_solve(low, b))
+    return cholesky_solve(low, np.ascontiguousarray(a.T).dot(b))
+
+
+@kernel
+def _exact_left_solve(a: np.ndarray, low: np.ndarray, c: np.ndarray, wide: bool) -> np.ndarray:
+    """``c X``: (G^-1 a c^T)^T (wide) or (G^-1 c^T)^T a^T (tall)."""
+    if wide:
+        return np.ascontiguousarray(cholesky_solve(low, a.dot(np.ascontiguousarray(c.T))).T)
+    return np.ascontiguousarray(cholesky_solve(low, np.ascontiguousarray(c.T)).T).dot(np.ascontiguousarray(a.T))
 
 
 def svd_damped_lstsq(

@@ -47,13 +47,13 @@ from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from upright.control.cmp import CmpLimit, CmpLimitConfig, limit_com_wrench, support_range, usable_corners
 from upright.control.contacts import Contact, PointContact, SurfaceContact
 from upright.control.motion import motion_solver
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
+from upright.jit import kernel, matvec, tmatvec
 from upright.model import ModelTerms, RobotModel
 from upright.physics import GRAVITY
 from upright.records import record
@@ -72,42 +72,57 @@ def rotational_spring(
     base frame, the potential ``V = 2 eps^T Sigma eps`` gives the base-frame torque ``2 E^T Sigma eps`` with
     ``E = eta I - [eps]x``. It is zero at the reference and, for a small error angle theta about an axis a,
     ``R Sigma theta a``: the spring wrench that -w_imp turns into a restoring moment.
-
-    In scalar arithmetic (numpy's call overhead dominates 3-vectors): the quaternion by the trace formula
-    (Eigen's for a positive trace, i.e. an error below 120 degrees), else by `pinocchio.Quaternion`.
     """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (rotation_cmd.T @ rotation).tolist()
-    trace = m00 + m11 + m22
+    r = np.ascontiguousarray(rotation, dtype=float)
+    return _spring(r, np.ascontiguousarray(rotation_cmd, dtype=float), np.asarray(stiffness, dtype=float))
+
+
+@kernel
+def _spring(rotation: np.ndarray, rotation_cmd: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """`rotational_spring`, compiled; the quaternion of ``R_cmd^T R`` by Eigen's conversion (its trace formula
+    for a positive trace, an error below 120 degrees, else from the largest diagonal entry)."""
+    m = np.zeros((3, 3))  # R_cmd^T R
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                m[i, j] += rotation_cmd[k, i] * rotation[k, j]
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    e = np.empty(3)
     if trace > 0.0:
         root = math.sqrt(trace + 1.0)
         eta = 0.5 * root
         half = 0.5 / root
-        ex, ey, ez = (m21 - m12) * half, (m02 - m20) * half, (m10 - m01) * half
+        e[0], e[1], e[2] = (m[2, 1] - m[1, 2]) * half, (m[0, 2] - m[2, 0]) * half, (m[1, 0] - m[0, 1]) * half
     else:
-        quat = pin.Quaternion(rotation_cmd.T @ rotation)
-        eta, ex, ey, ez = quat.w, quat.x, quat.y, quat.z
+        i = 0
+        if m[1, 1] > m[0, 0]:
+            i = 1
+        if m[2, 2] > m[i, i]:
+            i = 2
+        j, k = (i + 1) % 3, (i + 2) % 3
+        root = math.sqrt(m[i, i] - m[j, j] - m[k, k] + 1.0)
+        e[i] = 0.5 * root
+        half = 0.5 / root
+        eta = (m[k, j] - m[j, k]) * half
+        e[j], e[k] = (m[j, i] + m[i, j]) * half, (m[k, i] + m[i, k]) * half
         if eta < 0.0:
-            eta, ex, ey, ez = -eta, -ex, -ey, -ez
-    kx, ky, kz = stiffness[0] * ex, stiffness[1] * ey, stiffness[2] * ez
+            eta = -eta
+            e[0], e[1], e[2] = -e[0], -e[1], -e[2]
+    kx, ky, kz = stiffness[0] * e[0], stiffness[1] * e[1], stiffness[2] * e[2]
+    ex, ey, ez = e[0], e[1], e[2]
     # 2 E^T (Sigma eps), E^T = eta I + [eps]x
-    local = np.array(
-        [
-            2.0 * (eta * kx + (ey * kz - ez * ky)),
-            2.0 * (eta * ky + (ez * kx - ex * kz)),
-            2.0 * (eta * kz + (ex * ky - ey * kx)),
-        ]
-    )
-    return rotation @ local
+    local = np.empty(3)
+    local[0] = 2.0 * (eta * kx + (ey * kz - ez * ky))
+    local[1] = 2.0 * (eta * ky + (ez * kx - ex * kz))
+    local[2] = 2.0 * (eta * kz + (ex * ky - ey * kx))
+    return matvec(rotation, local)
 
 
-def _solve_sym3(a: np.ndarray, b: np.ndarray, damping: float) -> np.ndarray:
-    """x with (a + damping I) x = b for a symmetric 3x3 ``a``, by the adjugate (numpy's solve costs ~10 us)."""
-    return np.array(_adjugate_solve(a.tolist(), b.tolist(), damping))
-
-
-def _adjugate_solve(a: list[list[float]], b: list[float], damping: float) -> list[float]:
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a
-    a00, a11, a22 = a00 + damping, a11 + damping, a22 + damping
+@kernel
+def solve_sym3(a: np.ndarray, b: np.ndarray, damping: float) -> np.ndarray:
+    """x with (a + damping I) x = b for a symmetric 3x3 ``a`` (its upper triangle is read), by the adjugate."""
+    a00, a01, a02 = a[0, 0] + damping, a[0, 1], a[0, 2]
+    a11, a12, a22 = a[1, 1] + damping, a[1, 2], a[2, 2] + damping
     c00 = a11 * a22 - a12 * a12
     c01 = a02 * a12 - a01 * a22
     c02 = a01 * a12 - a02 * a11
@@ -115,12 +130,90 @@ def _adjugate_solve(a: list[list[float]], b: list[float], damping: float) -> lis
     c12 = a01 * a02 - a00 * a12
     c22 = a00 * a11 - a01 * a01
     det = a00 * c00 + a01 * c01 + a02 * c02
-    b0, b1, b2 = b
-    return [
-        (c00 * b0 + c01 * b1 + c02 * b2) / det,
-        (c01 * b0 + c11 * b1 + c12 * b2) / det,
-        (c02 * b0 + c12 * b1 + c22 * b2) / det,
-    ]
+    x = np.empty(3)
+    x[0] = (c00 * b[0] + c01 * b[1] + c02 * b[2]) / det
+    x[1] = (c01 * b[0] + c11 * b[1] + c12 * b[2]) / det
+    x[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+    return x
+
+
+@kernel
+def _feedforward_and_impedance(
+    generalized: np.ndarray,
+    rotation: np.ndarray,
+    com_jacobian: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    com: np.ndarray,
+    com_velocity: np.ndarray,
+    com_ref: np.ndarray,
+    com_velocity_ref: np.ndarray,
+    rotation_cmd: np.ndarray,
+    omega_cmd: np.ndarray,
+    free_base: bool,
+    joint_ref: np.ndarray,
+    joint_velocity_ref: np.ndarray,
+    gains: tuple[np.ndarray, ...],
+    free_mask: np.ndarray,
+    jacobian: np.ndarray,
+    hand_rows: np.ndarray,
+    hand_joints: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 2 and 3 of the module docstring and the joint impedance of step 5, in one compiled pass:
+    ``(w_d, w_c^imp, tau_0)`` with ``w_d = w_c^ff - w_g - w_c^imp`` and ``tau_0 = tau_ff - S_f^T tau_f^imp``.
+
+    ``generalized`` is the RNEA's generalized force on nu, mapped by T_c^{-T} (`ModelTerms.
+    from_centroidal_transpose_apply`); ``gains`` are ``(K_c, D_c, Sigma_b, B_b, K_f, D_f, tau_bar / 2)``,
+    ``free_mask`` is 1 on the free joints and 0 on the chains. Each point contact ``h`` (rows
+    ``hand_rows[3h:3h+3]`` of the stacked Jacobian, arm joints ``hand_joints[h]``, -1 past its last) gets its arm's
+    impedance through N^T = I - J^T (J J^T + 1e-8 I)^{-1} J: the point contacts' rows on their arms' joints are
+    block diagonal (an arm's joints move its hand alone), one 3 x 3 system per hand."""
+    k_c, d_c, sigma, b_b, kf, df, half_limit = gains
+    # T_c^{-T}: (g, R (f_ang - J_w^T g), f_q - J_q^T g) with g = R f_lin
+    g = matvec(rotation, generalized[:3])
+    mapped = generalized - tmatvec(com_jacobian, g)
+    ang = matvec(rotation, mapped[3:6])
+    desired, w_imp = np.empty(6), np.empty(6)
+    omega = matvec(rotation, v[3:6])
+    spring = np.zeros(3) if free_base else _spring(rotation, rotation_cmd, sigma)
+    for a in range(3):
+        w_imp[a] = k_c[a] * (com[a] - com_ref[a]) + d_c[a] * (com_velocity[a] - com_velocity_ref[a])
+        w_imp[3 + a] = spring[a] + b_b[a] * (omega[a] - omega_cmd[a])
+        desired[a] = g[a] - w_imp[a]
+        desired[3 + a] = ang[a] - w_imp[3 + a]
+    n = joint_ref.shape[0]
+    tau_imp = np.empty(n)
+    for i in range(n):
+        t = kf[i] * (q[7 + i] - joint_ref[i]) + df[i] * (v[6 + i] - joint_velocity_ref[i])
+        tau_imp[i] = min(max(t, -half_limit[i]), half_limit[i])  # so that the free joints' rows of (22) hold
+    s_tau_imp = tau_imp * free_mask
+    for h in range(hand_joints.shape[0]):
+        m = 0
+        while m < hand_joints.shape[1] and hand_joints[h, m] >= 0:
+            m += 1
+        jac, t_chain = np.empty((3, m)), np.empty(m)
+        for c in range(m):
+            t_chain[c] = tau_imp[hand_joints[h, c]]
+            for a in range(3):
+                jac[a, c] = jacobian[hand_rows[3 * h + a], 6 + hand_joints[h, c]]
+        gram = np.zeros((3, 3))
+        for a in range(3):
+            for b in range(3):
+                for c in range(m):
+                    gram[a, b] += jac[a, c] * jac[b, c]
+        correction = t_chain - tmatvec(jac, solve_sym3(gram, matvec(jac, t_chain), 1e-8))
+        for c in range(m):
+            s_tau_imp[hand_joints[h, c]] += correction[c]
+    return desired, w_imp, mapped[6:] - s_tau_imp
+
+
+@kernel
+def _torques(
+    tau0: np.ndarray, joint_jacobian: np.ndarray, wrenches: np.ndarray, limit: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(7): ``tau_0 - J'^T w``, and the same clipped to ``limit``."""
+    tau = tau0 - tmatvec(joint_jacobian, wrenches)
+    return tau, np.minimum(np.maximum(tau, -limit), limit)
 
 
 @dataclass(frozen=True)
@@ -273,8 +366,8 @@ class _ContactSet:
     staying: tuple[str, ...]
     chain_joints: np.ndarray  # indices of the joints on an active chain (for ``chain_clipped``)
     free_mask: np.ndarray  # 1 on the free joints, 0 on the chains
-    hands: tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray] | None  # point contacts: np.ix_ of
-    # their rows and arm joints' columns, the arm joints, the damping lambda I
+    hands: tuple[np.ndarray, np.ndarray]  # point contacts: their rows in the set's stacked Jacobian (3 each), and
+    # per contact its arm joints (a row each, padded with -1)
     feet_only: bool  # every contact a sole
     stack_index: slice | np.ndarray  # the contacts' indices in a `ContactStack` (a slice: all, in its order)
     rows: slice | np.ndarray  # their rows in a `ContactStack`
@@ -352,8 +445,6 @@ class PassivityWbc:
         self._lifting: set[str] = set()  # contacts being released that have left (3)
         self._sole_names = {sole.name for sole in robot.spec.soles}
         self._cmp_limit = self.config.cmp_limit
-        self._com_stiffness, self._com_damping = np.asarray(c.com_stiffness), np.asarray(c.com_damping)
-        self._base_stiffness, self._base_damping = tuple(c.base_stiffness), np.asarray(c.base_damping)
         self._zero3 = np.zeros(3)
 
     @property
@@ -365,7 +456,9 @@ class PassivityWbc:
     def tau_limit(self, limit: np.ndarray) -> None:
         self._tau_limit = np.asarray(limit, dtype=float)
         self._neg_limit = -self._tau_limit
-        self._half_limit, self._neg_half_limit = 0.5 * self._tau_limit, -0.5 * self._tau_limit
+        c = self.config
+        gains = (c.com_stiffness, c.com_damping, c.base_stiffness, c.base_damping, self.kf, self.df)
+        self._gains = (*(np.array(g, dtype=float) for g in gains), 0.5 * self._tau_limit)
         # the contact sets' bounds derive from it
         self._split_cache: dict[tuple[str, ...], JointSplit] = {}
         self._sets: dict[tuple[tuple[str, ...], frozenset[str]], _ContactSet] = {}
@@ -455,13 +548,14 @@ class PassivityWbc:
                     hand_rows.append(np.arange(row, row + 3))
                     hand_chains.append(self._chains[name])
                 row += contact.size
-            hands = None
-            if hand_rows:
-                chains = np.concatenate(hand_chains)
-                if len(set(chains.tolist())) != len(chains):
-                    raise WbcError("two point contacts share arm joints: their null-space terms are not separable")
-                rows_ = np.concatenate(hand_rows)
-                hands = (np.ix_(rows_, 6 + chains), chains, 1e-8 * np.eye(len(rows_)))
+            width = max((len(chain) for chain in hand_chains), default=0)
+            hand_joints = np.full((len(hand_chains), width), -1, dtype=np.int64)
+            for k, chain in enumerate(hand_chains):
+                hand_joints[k, : len(chain)] = chain
+            if len(set(hand_joints[hand_joints >= 0].tolist())) != int((hand_joints >= 0).sum()):
+                raise WbcError("two point contacts share arm joints: their null-space terms are not separable")
+            rows_ = np.concatenate(hand_rows) if hand_rows else np.zeros(0, dtype=np.int64)
+            hands = (rows_.astype(np.int64), hand_joints)
             cs = self._sets[key] = _ContactSet(
                 names=names,
                 contacts=list(self.contacts.values()),
@@ -497,50 +591,30 @@ class PassivityWbc:
             generalized = pin.computeGeneralizedGravity(robot.model, self._rnea_data, terms.q)
         else:
             generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
-        mapped = terms.from_centroidal_transpose_apply(generalized)
-        w_ff_minus_g, tau_ff = mapped[:6], mapped[6:]
-        # (5): CoM impedance.
-        omega = terms.base_rotation @ terms.v[3:6]
-        if reference.free_base:
-            spring = self._zero3
-        else:
-            spring = rotational_spring(terms.base_rotation, reference.base_rotation, self._base_stiffness)
-        w_imp = np.empty(6)
-        w_imp[:3] = self._com_stiffness * (terms.com - reference.com) + self._com_damping * (
-            terms.com_velocity - reference.com_velocity
+        # (5) and the joint impedance, on the free joints and through the null space for point-contact arms.
+        desired, w_imp, tau0 = _feedforward_and_impedance(
+            generalized,
+            terms.base_rotation,
+            terms.com_jacobian,
+            terms.q,
+            terms.v,
+            terms.com,
+            terms.com_velocity,
+            reference.com,
+            reference.com_velocity,
+            reference.base_rotation,
+            omega_cmd,
+            reference.free_base,
+            reference.joint_positions,
+            reference.joint_velocities,
+            self._gains,
+            cs.free_mask,
+            jacobian,
+            *cs.hands,
         )
-        w_imp[3:] = spring + self._base_damping * (omega - omega_cmd)
-        desired = w_ff_minus_g - w_imp
         limited = None
         if self._cmp_limit is not None and cs.feet_only and not cs.releasing:
             limited = self._limit_on_feet(desired, terms, reference, contacts, rotations)
-        # Joint impedance on the free joints, and through the null space for point-contact arms.
-        tau_imp = self.kf * (terms.q[7:] - reference.joint_positions) + self.df * (
-            terms.v[6:] - reference.joint_velocities
-        )
-        # Saturated at half the torque bound, so that the free joints' rows of (22) stay feasible.
-        tau_imp = np.minimum(np.maximum(tau_imp, self._neg_half_limit), self._half_limit)
-        s_tau_imp = tau_imp * cs.free_mask  # S_f^T tau_f^imp: the free joints' entries, zero on the chains
-        if cs.hands is not None:
-            # N^T tau with N = I - J^+ J, J^+ = J^T (J J^T + lambda I)^{-1}, for every arm at once: the point
-            # contacts' rows on their arms' joints are block diagonal (an arm's joints move its hand alone).
-            index, chains, damping = cs.hands
-            jac = jacobian[index]
-            t_chain = tau_imp[chains]
-            gram = jac @ jac.T
-            gram += damping
-            factor, info = lapack.dpotrf(gram, lower=0, clean=0, overwrite_a=1)
-            if info == 0:
-                force = lapack.dpotrs(factor, jac @ t_chain)[0]
-            else:  # not positive definite in floating point: each arm's 3 x 3 system by its adjugate
-                force = np.concatenate(
-                    [
-                        _solve_sym3(jac[k : k + 3] @ jac[k : k + 3].T, jac[k : k + 3] @ t_chain, 1e-8)
-                        for k in range(0, len(jac), 3)
-                    ]
-                )
-            s_tau_imp[chains] += t_chain - jac.T @ force
-        tau0 = tau_ff - s_tau_imp
         mid = time.perf_counter()
         solution = self.qp.solve(
             contacts,
@@ -552,13 +626,14 @@ class PassivityWbc:
             self._qp_torque_limit(cs.split),
             t,
             cs.names,
+            bool(cs.releasing),
         )
         if solution.status is QpStatus.FALLBACK_ZERO:
             tau = -self.df * terms.v[6:]  # declared fallback without any feasible distribution: damping only
+            clipped = np.minimum(np.maximum(tau, self._neg_limit), self.tau_limit)
         else:
-            tau = tau0 - jprime.T @ solution.vector  # (7)
+            tau, clipped = _torques(tau0, jprime, solution.vector, self.tau_limit)  # (7)
         self._rotations = (cs.names, rotations)
-        clipped = np.minimum(np.maximum(tau, self._neg_limit), self.tau_limit)
         end = time.perf_counter()
         timing = {
             "reference_and_feedforward": mid - start,
@@ -633,8 +708,8 @@ class PassivityWbc:
         adjoint = terms.contact_stack.adjoint[terms.contact_rows(cs.staying)]
         n_rows = adjoint.shape[0]
         rhs = np.empty((n_rows + len(free), 2))
-        rhs[:n_rows, 0] = adjoint @ vc
-        rhs[:n_rows, 1] = adjoint @ ac
+        rhs[:n_rows, 0] = adjoint.dot(vc)
+        rhs[:n_rows, 1] = adjoint.dot(ac)
         rhs[:n_rows] *= -1.0
         rhs[n_rows:, 0] = ref.joint_velocities[free]
         rhs[n_rows:, 1] = ref.joint_accelerations[free]

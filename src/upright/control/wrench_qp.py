@@ -37,6 +37,7 @@ import daqp
 import numpy as np
 
 from upright.control.contacts import Contact
+from upright.jit import kernel, matvec, tmatvec
 from upright.records import record
 
 
@@ -132,14 +133,13 @@ class _QpBuffers:
     a: np.ndarray
     upper: np.ndarray
     lower: np.ndarray
-    regularization: np.ndarray  # 2 eps I, the Hessian of eps ||w||^2
     places: tuple[tuple[slice, slice], ...]  # per contact, its rows and its columns (its wrench block) in ``a``
     torque_rows: slice  # the rows of (22)
     turning: tuple[int, ...]  # the contacts whose rows turn with their frame (rewritten every tick)
     bounded: list[list[Contact] | None]  # [the contact list whose held contacts' bounds ``upper`` holds]
 
     @staticmethod
-    def allocate(contacts: list[Contact], n_joints: int, eps: float) -> _QpBuffers:
+    def allocate(contacts: list[Contact], n_joints: int) -> _QpBuffers:
         blocks = WrenchBlocks.of(contacts)
         places, row = [], 0
         fixed: list[np.ndarray | None] = []
@@ -159,12 +159,68 @@ class _QpBuffers:
             a,
             np.zeros(n_rows),
             lower,
-            2.0 * eps * np.eye(blocks.size),
             tuple(places),
             slice(row, n_rows),
             tuple(k for k, c in enumerate(contacts) if c.turns_with_frame),
             [None],
         )
+
+
+@kernel
+def _fill_qp(
+    adjoint: np.ndarray,
+    weight2: np.ndarray,
+    eps2: float,
+    desired: np.ndarray,
+    joint_jacobian: np.ndarray,
+    tau0: np.ndarray,
+    tau_limit: np.ndarray,
+    a: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    torque_start: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cost of (6), ``H = 2 G^T W G + 2 eps I`` and ``f = -2 G^T W w_d`` with ``G = Ad^T`` (``weight2`` is
+    2 W's diagonal, ``eps2`` 2 eps), and the rows of (22) from ``torque_start`` on, written into ``a``, ``upper``
+    and ``lower``: ``-tau_bar - tau_0 <= -J'^T w <= tau_bar - tau_0``. H is symmetric to the last bit (its upper
+    triangle mirrored), as DAQP's Cholesky reads one triangle."""
+    size, n = adjoint.shape[0], joint_jacobian.shape[1]
+    hess, grad = np.empty((size, size)), np.empty(size)
+    for i in range(size):
+        grad[i] = 0.0
+        for k in range(6):
+            grad[i] -= adjoint[i, k] * weight2[k] * desired[k]
+        for j in range(i, size):
+            h = 0.0
+            for k in range(6):
+                h += adjoint[i, k] * weight2[k] * adjoint[j, k]
+            hess[i, j] = h
+            hess[j, i] = h
+        hess[i, i] += eps2
+    for r in range(n):
+        for c in range(size):
+            a[torque_start + r, c] = -joint_jacobian[c, r]
+        upper[torque_start + r] = tau_limit[r] - tau0[r]
+        lower[torque_start + r] = -tau_limit[r] - tau0[r]
+    return hess, grad
+
+
+@kernel
+def _norm2(x: np.ndarray) -> float:
+    """``x @ x`` (not finite when an entry is not)."""
+    total = 0.0
+    for value in x:
+        total += value * value
+    return total
+
+
+@kernel
+def _at_solution(
+    adjoint: np.ndarray, a: np.ndarray, x: np.ndarray, upper: np.ndarray, lower: np.ndarray, desired: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What a `WrenchSolution` keeps of a solve: the CoM wrench ``Ad^T w``, ``A w``, and copies of the bounds
+    and of the desired wrench (the buffers are refilled next tick)."""
+    return tmatvec(adjoint, x), matvec(a, x), upper.copy(), lower.copy(), desired.copy()
 
 
 class WrenchDistribution:
@@ -173,7 +229,7 @@ class WrenchDistribution:
     def __init__(self, config: WrenchQpConfig | None = None) -> None:
         self.config = config or WrenchQpConfig()
         self._weights = np.concatenate([self.config.force_weight, self.config.moment_weight])
-        self._weight_column = 2.0 * self._weights[:, None]  # the cost's 2 W, as a column
+        self._weight2 = 2.0 * self._weights  # the cost's 2 W
         self._models: dict[tuple[str, ...], daqp.Model] = {}
         self._last: dict[str, np.ndarray] = {}  # contact name -> its wrench in the last optimal solve
         self._last_optimal: tuple[np.ndarray, WrenchBlocks] | None = None  # not yet in _last
@@ -192,6 +248,7 @@ class WrenchDistribution:
         tau_limit: np.ndarray,
         t: float,
         key: tuple[str, ...] | None = None,
+        releasing: bool | None = None,
     ) -> WrenchSolution:
         """Distribute ``desired`` over ``contacts``.
 
@@ -205,43 +262,44 @@ class WrenchDistribution:
             tau_limit: tau_bar (n), symmetric torque bound.
             t: time (s), for release ramps.
             key: the contacts' names (computed from ``contacts`` when not given).
+            releasing: whether any of them is being released (computed from ``contacts`` when not given).
         """
         build_start = time.perf_counter()
         if key is None:
             key = tuple(c.name for c in contacts)
         buffers = self._buffers.get(key)
         if buffers is None:
-            buffers = self._buffers[key] = _QpBuffers.allocate(
-                contacts, joint_jacobian.shape[1], self.config.regularization
-            )
+            buffers = self._buffers[key] = _QpBuffers.allocate(contacts, joint_jacobian.shape[1])
         blocks, a, bu, bl = buffers.blocks, buffers.a, buffers.upper, buffers.lower
-        g = adjoint.T  # 6 x size: Ad^T w is the CoM wrench
-        weighted = self._weight_column * g  # 2 W G
-        hess = g.T @ weighted
-        hess += buffers.regularization
-        grad = weighted.T @ desired
-        np.negative(grad, out=grad)
+        hess, grad = _fill_qp(
+            adjoint,
+            self._weight2,
+            2.0 * self.config.regularization,
+            desired,
+            joint_jacobian,
+            tau0,
+            tau_limit,
+            a,
+            bu,
+            bl,
+            buffers.torque_rows.start,
+        )
         for k in buffers.turning:  # the fixed rows (point contacts) were written once, at allocation
-            rows, cols = buffers.places[k]
-            a[rows, cols] = contacts[k].constraint_matrix(rotations[k])  # the other blocks of these rows stay zero
-        releasing = any(c.releasing for c in contacts)
+            rows, cols = buffers.places[k]  # the other blocks of these rows stay zero
+            contacts[k].write_constraint_matrix(rotations[k], a, rows.start, cols.start)
+        if releasing is None:
+            releasing = any(c.releasing for c in contacts)
         if releasing or buffers.bounded[0] is not contacts:  # held contacts' bounds are constant: written once
             for c, (rows, _) in zip(contacts, buffers.places, strict=True):
                 lo, hi = c.normal_force_bounds(t)
                 bu[rows.start], bu[rows.start + 1] = -lo, hi  # the normal force's rows; the others' bounds are 0
             buffers.bounded[0] = None if releasing else contacts
-        # (22): tau_lo - tau0 <= -J'^T w <= tau_hi - tau0
-        torque = buffers.torque_rows
-        np.negative(joint_jacobian.T, out=a[torque])
-        np.subtract(tau_limit, tau0, out=bu[torque])
-        np.negative(tau_limit, out=bl[torque])
-        bl[torque] -= tau0
         build_time = time.perf_counter() - build_start
         self._problem = (hess, grad, buffers)
         start = time.perf_counter()
         x, exitflag, iterations = self._daqp(key, hess, grad, a, bu, bl)
         elapsed = time.perf_counter() - start
-        if exitflag == 1 and x is not None and math.isfinite(float(x @ x)):
+        if exitflag == 1 and x is not None and math.isfinite(_norm2(x)):
             status = QpStatus.OPTIMAL
             if self._last_optimal is not None and self._last_optimal[1] is not blocks:
                 self._remember_last_optimal()  # another contact set's: its contacts keep their wrenches
@@ -257,17 +315,18 @@ class WrenchDistribution:
                 known = all(c.name in self._last for c in contacts)
                 status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
             iterations = 0
+        com_wrench, ax, upper, lower, desired = _at_solution(adjoint, a, x, bu, bl, desired)
         return record(
             WrenchSolution,
             status=status,
-            com_wrench=g @ x,
-            desired=desired.copy(),
+            com_wrench=com_wrench,
+            desired=desired,
             build_time=build_time,
             solve_time=elapsed,
             iterations=iterations,
             vector=x,
             blocks=blocks,
-            rows=(a @ x, bu.copy(), bl.copy()),
+            rows=(ax, upper, lower),
         )
 
     def _remember_last_optimal(self) -> None:
