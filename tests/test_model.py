@@ -170,12 +170,32 @@ def test_update_computes_what_pinocchios_all_terms_give(robot: RobotModel) -> No
             fid = model.getFrameId(name)
             rows = robot.contact_size(name)
             jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:rows]
-            np.testing.assert_array_equal(contact.jacobian, jac)
-            np.testing.assert_array_equal(contact.position, data.oMf[fid].translation)
-            np.testing.assert_array_equal(contact.rotation, data.oMf[fid].rotation)
+            # to rounding: the placement and the Jacobian are composed in another order than Pinocchio's
+            np.testing.assert_allclose(contact.jacobian, jac, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(contact.position, data.oMf[fid].translation, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(contact.rotation, data.oMf[fid].rotation, rtol=0, atol=1e-14)
             adjoint = np.eye(6)[:rows]
             adjoint[:3, 3:] = -skew(data.oMf[fid].translation - data.com[0])
             np.testing.assert_allclose(contact.adjoint, adjoint, rtol=0, atol=1e-15)
             np.testing.assert_allclose(contact.joint_jacobian, (jac @ terms.from_centroidal)[:, 6:], atol=1e-12)
             stack_rows = terms.contact_stack.rows[name]
             np.testing.assert_array_equal(terms.contact_stack.jacobian[stack_rows], contact.jacobian)
+
+
+def test_the_data_views_follow_pinocchio_and_fetching_them_anew_gives_the_same_terms(robot: RobotModel) -> None:
+    """The views of Pinocchio's Data that `update` holds (A_g, CoM, joint Jacobians, parent placements) follow
+    its algorithms with the installed bindings; the path that fetches them every tick (for bindings that return
+    copies) computes the same terms."""
+    assert robot._views_follow
+    rng = np.random.default_rng(6)
+    q, v = random_state(robot, rng)
+    held = robot.update(q, v)
+    robot._views_follow = False
+    try:
+        fetched = robot.update(q, v)
+    finally:
+        robot._views_follow = True
+    for name in ("com", "centroidal_map", "base_rotation"):
+        np.testing.assert_array_equal(getattr(held, name), getattr(fetched, name))
+    for name in ("positions", "rotations", "jacobian", "adjoint", "joint_jacobian"):
+        np.testing.assert_array_equal(getattr(held.contact_stack, name), getattr(fetched.contact_stack, name))

@@ -272,3 +272,35 @@ def test_a_free_joint_at_its_bound_is_clipped_instead_of_cutting_the_ground_forc
     assert paper.tau_clipped < 1e-6 and abs(paper.tau[torso]) == pytest.approx(bound, abs=1e-6)
     np.testing.assert_allclose(chains.qp.com_wrench, chains.desired_wrench, atol=0.5)
     assert chains.tau_clipped > 3.0 and abs(chains.tau[torso]) == pytest.approx(bound)
+
+
+def test_the_arm_impedance_of_a_pushing_hand_acts_in_its_jacobians_null_space() -> None:
+    """The compiled feedforward-and-impedance step against the projector written out: with no feedforward,
+    tau_0 on a pushing arm is -N^T tau_imp, N^T = I - J^T (J J^T + 1e-8 I)^{-1} J, so it moves no hand force
+    (J tau_0 = 0 to the damping); on a free joint it is -tau_imp; on a leg, 0."""
+    from upright.control.wbc import _feedforward_and_impedance
+
+    rng = np.random.default_rng(8)
+    n, nv = 14, 20  # joints 0-3 a leg (a chain), 4-6 free, 7-10 and 11-13 two arms with a hand each
+    jacobian = rng.normal(size=(12, nv))  # 6 foot rows, then the two hands' 3 rows
+    hand_rows = np.arange(6, 12)
+    hand_joints = np.array([[7, 8, 9, 10], [11, 12, 13, -1]])
+    free_mask = np.array([0.0] * 4 + [1.0] * 3 + [0.0] * 7)
+    q, v = rng.normal(size=7 + n), rng.normal(size=nv)
+    q[3:7] = [0.0, 0.0, 0.0, 1.0]
+    joint_ref, joint_velocity_ref = rng.normal(size=n), rng.normal(size=n)
+    kf, df = rng.uniform(10.0, 50.0, size=n), rng.uniform(0.5, 2.0, size=n)
+    gains = (*(np.zeros(3) for _ in range(4)), kf, df, np.full(n, 1e9))
+    _, _, tau0 = _feedforward_and_impedance(
+        np.zeros(nv), np.eye(3), np.zeros((3, nv)), q, v, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
+        np.eye(3), np.zeros(3), False, joint_ref, joint_velocity_ref, gains, free_mask, jacobian, hand_rows,
+        hand_joints,
+    )
+    tau_imp = kf * (q[7:] - joint_ref) + df * (v[6:] - joint_velocity_ref)
+    np.testing.assert_allclose(tau0[:4], 0.0, atol=0.0)
+    np.testing.assert_allclose(tau0[4:7], -tau_imp[4:7], rtol=1e-12)
+    for rows, joints in ((slice(6, 9), [7, 8, 9, 10]), (slice(9, 12), [11, 12, 13])):
+        jac = jacobian[rows][:, 6 + np.array(joints)]
+        projector = np.eye(len(joints)) - jac.T @ np.linalg.solve(jac @ jac.T + 1e-8 * np.eye(3), jac)
+        np.testing.assert_allclose(tau0[joints], -projector @ tau_imp[joints], rtol=1e-9, atol=1e-9)
+        assert np.abs(jac @ tau0[joints]).max() <= 1e-6 * np.abs(tau_imp[joints]).max()

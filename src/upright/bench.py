@@ -12,7 +12,7 @@ Two loops, each after ``warmup`` untimed ticks, with MuJoCo stepping the robot b
 
 The **floor** of a stage is the compiled work it cannot avoid, timed alone in the same process on the last
 tick's data (medians of repeated calls, hot in cache): ``model_update`` the Pinocchio algorithms it calls
-(joint Jacobians, `ccrba`, the contact frames' placements and Jacobians), ``reference_and_feedforward`` the
+(`ccrba`, the joint Jacobians, the contact frames' placements), ``reference_and_feedforward`` the
 RNEA, ``qp_build`` the Hessian product ``G^T W G``, ``qp_solve`` DAQP's update and solve of the same QP,
 ``torques`` the product ``J'^T w``. The tick's floor is their sum and ``tick / floor`` says how much the
 Python around them costs, a ratio that depends far less on the machine than the microseconds do.
@@ -202,14 +202,12 @@ def _floors(robot, wbc, terms, result) -> dict[str, float]:  # type: ignore[no-u
     model, data = robot.model, robot.model.createData()
     q, v = terms.q, terms.v
     frames = [model.getFrameId(name) for name in terms.contact_stack.names]
-    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
     def pinocchio_update() -> None:
         pin.ccrba(model, data, q, v)
         pin.computeJointJacobians(model, data)
         for fid in frames:
             pin.updateFramePlacement(model, data, fid)
-            pin.getFrameJacobian(model, data, fid, world)
 
     zero = np.zeros(robot.nv)
     hess, grad, a, upper, lower = wbc.qp.last_problem()

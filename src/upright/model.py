@@ -260,7 +260,10 @@ def _tick_kinematics(
     mass: float,
     com: FloatArray,
     joint_jacobians: FloatArray,
-    homogeneous: tuple[FloatArray, ...],
+    parent_rotations: tuple[FloatArray, ...],
+    parent_translations: tuple[FloatArray, ...],
+    frame_rotations: FloatArray,
+    frame_translations: FloatArray,
     sizes: np.ndarray,
     support: np.ndarray,
 ) -> tuple[Any, ...]:
@@ -268,11 +271,13 @@ def _tick_kinematics(
     finite, copies of A_g and the CoM
     (Pinocchio's data is overwritten by the next tick), ``h_g = A_g nu``,
     ``J_com = A_g[:3] / m`` and the CoM velocity ``h_g[:3] / m``; R_b from q's base quaternion (x, y, z, w) by
-    Eigen's formula, the one Pinocchio's free-flyer joint uses; and per contact (``sizes[i]`` rows, frame
-    placement ``homogeneous[i]``, ``support[i]`` 1 on the velocity coordinates that move it) its position and
-    rotation, its world-aligned Jacobian J_i at its origin p (Pinocchio's LOCAL_WORLD_ALIGNED: from the joints'
-    spatial Jacobians ``joint_jacobians``, the velocity of p is v_O - p x omega), Ad_i of (2) and J'_i = J_q -
-    (J[:, :3] R^T) J_q,com, where J[:, :3] R^T is the identity on a contact's linear rows and zero on its angular
+    Eigen's formula, the one Pinocchio's free-flyer joint uses; and per contact (``sizes[i]`` rows, its parent
+    joint's placement ``parent_rotations[i]``, ``parent_translations[i]``, its own in that joint
+    ``frame_rotations[i]``, ``frame_translations[i]``, ``support[i]`` 1 on the velocity coordinates that move
+    it) its position and rotation, its world-aligned Jacobian J_i at its origin p (Pinocchio's
+    LOCAL_WORLD_ALIGNED: from the joints' spatial Jacobians ``joint_jacobians``, the velocity of p is
+    v_O - p x omega), Ad_i of (2) and J'_i = J_q - (J[:, :3] R^T) J_q,com, where J[:, :3] R^T is the identity on a
+    contact's linear rows and zero on its angular
     ones (J[:, :3] = (R; 0) for every frame on the robot)."""
     nv, rows = v.shape[0], sizes.sum()
     finite = math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
@@ -287,15 +292,18 @@ def _tick_kinematics(
     rot[0, 0], rot[0, 1], rot[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
     rot[1, 0], rot[1, 1], rot[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
     rot[2, 0], rot[2, 1], rot[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
-    k = len(homogeneous)
-    positions, rotations = np.empty((k, 3)), np.empty((k, 3, 3))
+    k = len(parent_rotations)
+    positions, rotations = np.zeros((k, 3)), np.zeros((k, 3, 3))
     jac, adjoint, joint_jacobian = np.empty((rows, nv)), np.zeros((rows, 6)), np.empty((rows, nv - 6))
     start = 0
     for i in range(k):
-        for a in range(3):
-            positions[i, a] = homogeneous[i][a, 3]
+        r_p, t_p = parent_rotations[i], parent_translations[i]
+        for a in range(3):  # the frame's placement: its parent joint's, times the frame's in the joint
+            positions[i, a] = t_p[a]
             for b in range(3):
-                rotations[i, a, b] = homogeneous[i][a, b]
+                positions[i, a] += r_p[a, b] * frame_translations[i, b]
+                for c in range(3):
+                    rotations[i, a, b] += r_p[a, c] * frame_rotations[i, c, b]
         px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
         for c in range(nv):  # the joints' spatial Jacobians (world, at the origin) shifted to the frame
             on = support[i, c]
@@ -329,6 +337,8 @@ class _StackLayout:
     size: int
     sizes: np.ndarray  # per contact, its row count
     support: np.ndarray  # contacts x nv: 1 on the velocity coordinates that move the contact's frame, else 0
+    frame_rotations: np.ndarray  # contacts x 3 x 3: each contact frame's orientation in its parent joint's
+    frame_translations: np.ndarray  # contacts x 3: its origin there
 
     @staticmethod
     def of(model: pin.Model, frames: Mapping[str, int], sizes: Mapping[str, int]) -> _StackLayout:
@@ -350,7 +360,40 @@ class _StackLayout:
             start,
             np.array([sizes[name] for name in names], dtype=np.int64),
             support,
+            np.array([model.frames[frames[name]].placement.rotation for name in names]).reshape(-1, 3, 3),
+            np.array([model.frames[frames[name]].placement.translation for name in names]).reshape(-1, 3),
         )
+
+
+@dataclass(frozen=True)
+class _DataViews:
+    """Arrays of a `pin.Data` that a tick reads after `ccrba` and the joint Jacobians: A_g, the CoM, the joints'
+    spatial Jacobians and the contacts' parent joint placements. Pinocchio's bindings return them as views of
+    the Data's own storage, which its algorithms overwrite in place: held once, they follow every tick without
+    a call into the bindings (`RobotModel` checks that they do, and fetches them anew every tick if not)."""
+
+    ag: np.ndarray
+    com: np.ndarray
+    jacobians: np.ndarray
+    parent_rotations: tuple[np.ndarray, ...]
+    parent_translations: tuple[np.ndarray, ...]
+
+    @staticmethod
+    def of(data: pin.Data, parents: tuple[int, ...]) -> _DataViews:
+        placements = [data.oMi[j] for j in parents]
+        return _DataViews(
+            data.Ag,
+            data.com[0],
+            data.J,
+            tuple(m.rotation for m in placements),
+            tuple(m.translation for m in placements),
+        )
+
+    def values(self) -> list[np.ndarray]:
+        """Copies of the arrays as they are now."""
+        return [
+            np.array(a) for a in (self.ag, self.com, self.jacobians, *self.parent_rotations, *self.parent_translations)
+        ]
 
 
 class RobotModel:
@@ -423,7 +466,23 @@ class RobotModel:
         self._lazy_data = model.createData()  # for what ModelTerms computes on first use, at its own (q, v)
         self._layout = _StackLayout.of(model, self._frame_ids, self._contact_rows)
         self._fids = [self._frame_ids[name] for name in self._layout.names]
+        self._parents = tuple(model.frames[fid].parentJoint for fid in self._fids)
+        self._views = _DataViews.of(self.data, self._parents)
+        self._views_follow = self._views_follow_the_data()
         self._row_cache: dict[tuple[str, ...], np.ndarray | slice] = {}
+
+    def _views_follow_the_data(self) -> bool:
+        """Whether `_DataViews` held since construction show what the Data holds after `ccrba` and the joint
+        Jacobians at two configurations (views into its storage) rather than what it held then (copies)."""
+        rng = np.random.default_rng(0)
+        for _ in range(2):
+            q = pin.randomConfiguration(self.model, -np.ones(self.nq), np.ones(self.nq))
+            pin.ccrba(self.model, self.data, q, rng.normal(size=self.nv))
+            pin.computeJointJacobians(self.model, self.data)
+            held, fresh = self._views.values(), _DataViews.of(self.data, self._parents).values()
+            if not all(np.array_equal(a, b) for a, b in zip(held, fresh, strict=True)):
+                return False
+        return True
 
     # -- indices -----------------------------------------------------------------------------------------
     def contact_rows(self, names: tuple[str, ...]) -> np.ndarray | slice:
@@ -562,12 +621,24 @@ class RobotModel:
         if q.shape != (self.nq,) or v.shape != (self.nv,):
             raise SimulationError(f"state sizes {q.shape}, {v.shape}; expected ({self.nq},), ({self.nv},)")
         model, data, layout = self.model, self.data, self._layout
-        ag_data = pin.ccrba(model, data, q, v)  # A_g; also the joint placements and the CoM
+        pin.ccrba(model, data, q, v)  # A_g; also the joint placements and the CoM
         pin.computeJointJacobians(model, data)  # from those placements
-        placement = pin.updateFramePlacement
-        homogeneous = tuple([placement(model, data, fid).homogeneous for fid in self._fids])
+        views = self._views if self._views_follow else _DataViews.of(data, self._parents)
         finite, ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian = (
-            _tick_kinematics(ag_data, q, v, self.mass, data.com[0], data.J, homogeneous, layout.sizes, layout.support)
+            _tick_kinematics(
+                views.ag,
+                q,
+                v,
+                self.mass,
+                views.com,
+                views.jacobians,
+                views.parent_rotations,
+                views.parent_translations,
+                layout.frame_rotations,
+                layout.frame_translations,
+                layout.sizes,
+                layout.support,
+            )
         )
         if not finite:  # Pinocchio computed on it, harmlessly; no terms are returned
             raise SimulationError("state has NaN or Inf")

@@ -132,8 +132,46 @@ class _Layout:
     unchanged: np.ndarray  # the other columns
     arm_index: np.ndarray  # places of the adjusted arm joints in arm_positions
     limit: np.ndarray  # rate limits of the adjusted coordinates
-    eye: np.ndarray
-    no_rows: np.ndarray  # an empty constraint matrix (the rate limits are DAQP's simple bounds)
+
+
+@kernel
+def _split(
+    abar: np.ndarray,
+    adjusted: np.ndarray,
+    unchanged: np.ndarray,
+    com_velocity_ref: np.ndarray,
+    omega_ref: np.ndarray,
+    joint_velocity_ref: np.ndarray,
+    free: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(Abar_a, Abar_u xdot_u^ref)`` of (9): the adjusted columns of Abar, and the CAM that the unchanged
+    coordinates' references induce (``xdot^ref = (xdot_c^ref, omega_b^ref, qdot_free^ref)``)."""
+    a_a = np.empty((3, adjusted.shape[0]))
+    for c in range(adjusted.shape[0]):
+        for i in range(3):
+            a_a[i, c] = abar[i, adjusted[c]]
+    cam = np.zeros(3)
+    for c in unchanged:
+        rate = com_velocity_ref[c] if c < 3 else omega_ref[c - 3] if c < 6 else joint_velocity_ref[free[c - 6]]
+        for i in range(3):
+            cam[i] += abar[i, c] * rate
+    return a_a, cam
+
+
+@kernel
+def _weighted_cost(
+    a_a: np.ndarray, target: np.ndarray, desired: np.ndarray, weight: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """H and g of (10) with (9) as the cost ``weight ||Abar_a xdot_a - target||^2``:
+    ``H = I + w Abar_a^T Abar_a``, ``g = -xdot_a^d - w Abar_a^T target``."""
+    k = a_a.shape[1]
+    hess, grad = np.empty((k, k)), np.empty(k)
+    for i in range(k):
+        grad[i] = -desired[i] - weight * (a_a[0, i] * target[0] + a_a[1, i] * target[1] + a_a[2, i] * target[2])
+        for j in range(k):
+            hess[i, j] = weight * (a_a[0, i] * a_a[0, j] + a_a[1, i] * a_a[1, j] + a_a[2, i] * a_a[2, j])
+        hess[i, i] += 1.0
+    return hess, grad
 
 
 @kernel
@@ -215,9 +253,8 @@ class CamOptimizer:
         abar = self.abar(terms, contacts, free)
         layout = self._layout(free, adjusted_arms)
         adjusted, unchanged, arm_idx, limit = layout.adjusted, layout.unchanged, layout.arm_index, layout.limit
-        x_ref_dot = np.concatenate([com_velocity_ref, omega_ref, joint_velocity_ref[free]])[unchanged]
-        a_a, a_u = abar[:, adjusted], abar[:, unchanged]
-        target = l_ref - a_u.dot(x_ref_dot)  # (9)
+        a_a, unchanged_cam = _split(abar, adjusted, unchanged, com_velocity_ref, omega_ref, joint_velocity_ref, free)
+        target = l_ref - unchanged_cam  # (9)
         rot_err = self.rotation.dot(pin.log3(self.rotation.T.dot(rotation_ref)))  # x_a^ref - x_a^opt, world
         desired = np.concatenate(
             [
@@ -235,9 +272,7 @@ class CamOptimizer:
             relaxed = flag != 1
         if c.cam_weight is not None or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
             w = RELAXED_CAM_WEIGHT if relaxed else c.cam_weight
-            weighted = w * a_a.T
-            hess, grad = layout.eye + weighted.dot(a_a), -desired - weighted.dot(target)
-            x = box_qp(hess, grad, limit, desired)
+            x = box_qp(*_weighted_cost(a_a, target, desired, w), limit, desired)
         x = np.asarray(x, dtype=float)
         omega = x[:3]
         self.rotation = pin.exp3(omega * dt).dot(self.rotation)
@@ -247,7 +282,7 @@ class CamOptimizer:
         moved = np.minimum(np.maximum(self.arm_positions + dt * qdot, self._lower), self._upper)
         qdot = (moved - self.arm_positions) / dt
         self.arm_positions = moved
-        cam = a_a.dot(x) + a_u.dot(x_ref_dot)
+        cam = a_a.dot(x) + unchanged_cam
         residual = cam - l_ref
         return record(
             CamSolution,
@@ -271,14 +306,11 @@ class CamOptimizer:
             arm_cols = [6 + free_list.index(j) for j in adjusted_arms]
             adjusted = [3, 4, 5, *arm_cols]
             c = self.config
-            k = len(adjusted)
             layout = self._layouts[key] = _Layout(
                 adjusted=np.array(adjusted, dtype=int),
                 unchanged=np.array([i for i in range(6 + len(free)) if i not in adjusted], dtype=int),
                 arm_index=np.array([self._slot[int(j)] for j in adjusted_arms], dtype=int),
                 limit=np.concatenate([np.full(3, c.waist_rate_limit), np.full(len(arm_cols), c.arm_rate_limit)]),
-                eye=np.eye(k),
-                no_rows=np.zeros((0, k)),
             )
         return layout
 

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from upright.errors import UprightError
+from upright.jit import kernel
 from upright.physics import GRAVITY
 from upright.robots.spec import SoleSpec
 
@@ -98,7 +99,19 @@ class CmpLimit:
 def usable_corners(sole: SoleSpec, margin: float, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """The four corners (4 x 3, world, m) of a sole rectangle shrunk by ``margin``, its frame at ``position``
     with ``rotation``."""
-    return position + _local_corners(sole.x_range, sole.y_range, margin) @ rotation.T
+    return _placed(_local_corners(sole.x_range, sole.y_range, margin), position, rotation)
+
+
+@kernel
+def _placed(local: np.ndarray, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Points (k x 3) of a frame at ``position`` with ``rotation``, in the world."""
+    out = np.empty_like(local)
+    for k in range(local.shape[0]):
+        for i in range(3):
+            out[k, i] = position[i] + (
+                rotation[i, 0] * local[k, 0] + rotation[i, 1] * local[k, 1] + rotation[i, 2] * local[k, 2]
+            )
+    return out
 
 
 @functools.lru_cache(maxsize=64)
@@ -114,8 +127,19 @@ def _local_corners(x_range: tuple[float, float], y_range: tuple[float, float], m
 def support_range(corners: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
     """((x_lo, x_hi), (y_lo, y_hi), ground z): the axis-aligned box of the usable soles' corners (k x 3,
     world, each sole's already moved inward by its CoP margin) and their mean height."""
-    lo, hi = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
-    return (float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), float(corners[:, 2].mean())
+    x0, x1, y0, y1, z = _box(np.ascontiguousarray(corners, dtype=float))
+    return (x0, x1), (y0, y1), z
+
+
+@kernel
+def _box(corners: np.ndarray) -> tuple[float, float, float, float, float]:
+    """x_min, x_max, y_min, y_max and the mean z of points (k x 3)."""
+    x0, x1, y0, y1, z = corners[0, 0], corners[0, 0], corners[0, 1], corners[0, 1], 0.0
+    for k in range(corners.shape[0]):
+        x0, x1 = min(x0, corners[k, 0]), max(x1, corners[k, 0])
+        y0, y1 = min(y0, corners[k, 1]), max(y1, corners[k, 1])
+        z += corners[k, 2]
+    return x0, x1, y0, y1, z / corners.shape[0]
 
 
 def limit_com_wrench(

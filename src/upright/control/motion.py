@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from upright.control.damped_least_squares import DampedLeastSquares
+from upright.jit import kernel
 from upright.model import ModelTerms
 
 
@@ -27,12 +28,43 @@ def motion_solver(
 def motion_matrix(terms: ModelTerms, contacts: tuple[str, ...], free: np.ndarray, base_rotation: bool) -> np.ndarray:
     """The matrix of `motion_solver`."""
     stack, rows = terms.contact_stack, terms.contact_rows(contacts)
-    jprime = stack.joint_jacobian[rows]
+    return _motion_matrix(stack.joint_jacobian[rows], stack.adjoint[rows], free, base_rotation)
+
+
+@kernel
+def _motion_matrix(jprime: np.ndarray, adjoint: np.ndarray, free: np.ndarray, base_rotation: bool) -> np.ndarray:
+    """``[J'; S_free]``, or ``[[Ad[:, 3:6], J'], [0, S_free]]`` with ``base_rotation``."""
     k0 = 3 if base_rotation else 0
-    n_rows = jprime.shape[0]
-    mat = np.zeros((n_rows + len(free), k0 + jprime.shape[1]))
-    if k0:
-        mat[:n_rows, :3] = stack.adjoint[rows][:, 3:6]
-    mat[:n_rows, k0:] = jprime
-    mat[n_rows + np.arange(len(free)), k0 + free] = 1.0
+    n_rows, n = jprime.shape
+    mat = np.zeros((n_rows + free.shape[0], k0 + n))
+    for i in range(n_rows):
+        for j in range(k0):
+            mat[i, j] = adjoint[i, 3 + j]
+        for j in range(n):
+            mat[i, k0 + j] = jprime[i, j]
+    for k in range(free.shape[0]):
+        mat[n_rows + k, k0 + free[k]] = 1.0
     return mat
+
+
+@kernel
+def motion_rhs(
+    adjoint: np.ndarray,
+    task_velocity: np.ndarray,
+    task_acceleration: np.ndarray,
+    free_velocity: np.ndarray,
+    free_acceleration: np.ndarray,
+) -> np.ndarray:
+    """The right-hand sides of (3) for the commanded velocity and acceleration, as two columns:
+    ``[-Ad v_c; qdot_free]`` (``task_velocity`` is v_c = (xdot_c, omega_b)) and the same for the accelerations."""
+    n_rows = adjoint.shape[0]
+    rhs = np.empty((n_rows + free_velocity.shape[0], 2))
+    for i in range(n_rows):
+        v, a = 0.0, 0.0
+        for j in range(6):
+            v += adjoint[i, j] * task_velocity[j]
+            a += adjoint[i, j] * task_acceleration[j]
+        rhs[i, 0], rhs[i, 1] = -v, -a
+    for k in range(free_velocity.shape[0]):
+        rhs[n_rows + k, 0], rhs[n_rows + k, 1] = free_velocity[k], free_acceleration[k]
+    return rhs

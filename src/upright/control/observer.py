@@ -18,7 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from upright.jit import kernel
 from upright.physics import GRAVITY
+from upright.records import record
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 
@@ -60,8 +62,37 @@ class CoMObserver:
         if self._x is None:
             self.reset(position, velocity)
         assert self._x is not None
-        c, dt = self.config, self.dt
-        acc = np.asarray(com_force) / self.mass + GRAVITY_VECTOR
-        self._xd = self._xd + dt * (acc + c.velocity_gain * (np.asarray(velocity) - self._xd))  # (23)
-        self._x = self._x + dt * (self._xd + c.position_gain * (np.asarray(position) - self._x))  # (24)
-        return CoMEstimate(self._x.copy(), self._xd.copy(), acc)
+        c = self.config
+        self._x, self._xd, acc = _step(
+            self._x,
+            self._xd,
+            np.asarray(com_force, dtype=float),
+            np.asarray(position, dtype=float),
+            np.asarray(velocity, dtype=float),
+            self.mass,
+            self.dt,
+            c.velocity_gain,
+            c.position_gain,
+        )
+        return record(CoMEstimate, position=self._x.copy(), velocity=self._xd.copy(), acceleration=acc)
+
+
+@kernel
+def _step(
+    x: np.ndarray,
+    xd: np.ndarray,
+    force: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    mass: float,
+    dt: float,
+    velocity_gain: float,
+    position_gain: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(23) and (24): the new position and velocity estimates, and the acceleration estimate."""
+    acc, new_xd, new_x = force / mass, np.empty(3), np.empty(3)
+    acc[2] -= GRAVITY
+    for i in range(3):
+        new_xd[i] = xd[i] + dt * (acc[i] + velocity_gain * (velocity[i] - xd[i]))  # (23)
+        new_x[i] = x[i] + dt * (new_xd[i] + position_gain * (position[i] - x[i]))  # (24)
+    return new_x, new_xd, acc

@@ -520,7 +520,7 @@ class StandUp:
                 self._plan_t = t
             com, vel, acc = self._plan_com.copy(), self._plan_vel.copy(), self._plan_acc.copy()
         s, ds, dds = quintic(t, cfg.push_start, cfg.posture_time)
-        rot = self._base_rotation0 @ pin.exp3(s * self._base_log)
+        rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world
         alpha_b = dds * self._base_log_world
         joints = self.q0[7:] + s * (self._standing - self.q0[7:])

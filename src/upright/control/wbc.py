@@ -50,7 +50,7 @@ import pinocchio as pin
 
 from upright.control.cmp import CmpLimit, CmpLimitConfig, limit_com_wrench, support_range, usable_corners
 from upright.control.contacts import Contact, PointContact, SurfaceContact
-from upright.control.motion import motion_solver
+from upright.control.motion import motion_rhs, motion_solver
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
 from upright.jit import kernel, matvec, tmatvec
@@ -706,13 +706,7 @@ class PassivityWbc:
         ac = np.concatenate([ref.com_acceleration, alpha])
         k0 = 3 if ref.free_base else 0  # unknowns: (omega_b, qdot) or qdot
         adjoint = terms.contact_stack.adjoint[terms.contact_rows(cs.staying)]
-        n_rows = adjoint.shape[0]
-        rhs = np.empty((n_rows + len(free), 2))
-        rhs[:n_rows, 0] = adjoint.dot(vc)
-        rhs[:n_rows, 1] = adjoint.dot(ac)
-        rhs[:n_rows] *= -1.0
-        rhs[n_rows:, 0] = ref.joint_velocities[free]
-        rhs[n_rows:, 1] = ref.joint_accelerations[free]
+        rhs = motion_rhs(adjoint, vc, ac, ref.joint_velocities[free], ref.joint_accelerations[free])
         sol = motion_solver(terms, cs.staying, free, bool(k0)).solve(rhs)
         if k0:
             vc[3:], ac[3:] = sol[:3, 0], sol[:3, 1]
