@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Literal, TypeVar
+from typing import Literal, TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -254,58 +254,64 @@ def _from_centroidal(rotation: FloatArray, com_jacobian: FloatArray, x: FloatArr
 
 @kernel
 def _tick_kinematics(
-    ag: FloatArray,
-    q: FloatArray,
-    v: FloatArray,
-    mass: float,
-    com: FloatArray,
+    data_ag: FloatArray,
+    data_com: FloatArray,
     joint_jacobians: FloatArray,
     parent_rotations: tuple[FloatArray, ...],
     parent_translations: tuple[FloatArray, ...],
+    q: FloatArray,
+    v: FloatArray,
+    mass: float,
     frame_rotations: FloatArray,
     frame_translations: FloatArray,
     sizes: np.ndarray,
     support: np.ndarray,
-) -> tuple[Any, ...]:
-    """What `RobotModel.update` derives from Pinocchio's terms, in one compiled pass: whether q and v are
-    finite, copies of A_g and the CoM
-    (Pinocchio's data is overwritten by the next tick), ``h_g = A_g nu``,
-    ``J_com = A_g[:3] / m`` and the CoM velocity ``h_g[:3] / m``; R_b from q's base quaternion (x, y, z, w) by
-    Eigen's formula, the one Pinocchio's free-flyer joint uses; and per contact (``sizes[i]`` rows, its parent
-    joint's placement ``parent_rotations[i]``, ``parent_translations[i]``, its own in that joint
-    ``frame_rotations[i]``, ``frame_translations[i]``, ``support[i]`` 1 on the velocity coordinates that move
-    it) its position and rotation, its world-aligned Jacobian J_i at its origin p (Pinocchio's
-    LOCAL_WORLD_ALIGNED: from the joints' spatial Jacobians ``joint_jacobians``, the velocity of p is
-    v_O - p x omega), Ad_i of (2) and J'_i = J_q - (J[:, :3] R^T) J_q,com, where J[:, :3] R^T is the identity on a
-    contact's linear rows and zero on its angular
-    ones (J[:, :3] = (R; 0) for every frame on the robot)."""
-    nv, rows = v.shape[0], sizes.sum()
-    finite = math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
-    ag, com = ag.copy(), com.copy()
-    hg = matvec(ag, v)
-    com_jac, com_velocity = ag[:3] / mass, hg[:3] / mass
+    out: tuple[FloatArray, ...],
+) -> bool:
+    """What `RobotModel.update` derives from Pinocchio's terms, in one compiled pass, written into ``out`` =
+    ``(A_g, x_c, h_g, J_com, xdot_c, R_b, positions, rotations, J, Ad, J')`` (arrays the caller allocates for
+    this tick: Pinocchio's Data is overwritten by the next one); returns whether q and v are finite.
+
+    ``h_g = A_g nu``, ``J_com = A_g[:3] / m``, ``xdot_c = h_g[:3] / m``; R_b from q's base quaternion (x, y, z,
+    w) by Eigen's formula, the one Pinocchio's free-flyer joint uses. Per contact i (``sizes[i]`` rows): its
+    placement, its parent joint's (``parent_rotations[i]``, ``parent_translations[i]``) times its own in that
+    joint (``frame_rotations[i]``, ``frame_translations[i]``); its world-aligned Jacobian at its origin p
+    (Pinocchio's LOCAL_WORLD_ALIGNED) from the joints' spatial Jacobians (world, at the origin): the velocity of
+    p is v_O - p x omega, on the velocity coordinates that move it (``support[i]``); Ad_i of (2); and
+    J'_i = J_q - (J[:, :3] R^T) J_q,com, where J[:, :3] R^T is the identity on the linear rows and zero on the
+    angular ones (J[:, :3] = (R; 0) for every frame on the robot)."""
+    ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian = out
+    nv = v.shape[0]
+    ag[:] = data_ag
+    com[:] = data_com
+    for i in range(6):
+        hg[i] = 0.0
+        for c in range(nv):
+            hg[i] += ag[i, c] * v[c]
+    for i in range(3):
+        com_velocity[i] = hg[i] / mass
+        for c in range(nv):
+            com_jac[i, c] = ag[i, c] / mass
     x, y, z, w = q[3], q[4], q[5], q[6]
     tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
     twx, twy, twz, txx, txy, txz = tx * w, ty * w, tz * w, tx * x, ty * x, tz * x
     tyy, tyz, tzz = ty * y, tz * y, tz * z
-    rot = np.empty((3, 3))
     rot[0, 0], rot[0, 1], rot[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
     rot[1, 0], rot[1, 1], rot[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
     rot[2, 0], rot[2, 1], rot[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
-    k = len(parent_rotations)
-    positions, rotations = np.zeros((k, 3)), np.zeros((k, 3, 3))
-    jac, adjoint, joint_jacobian = np.empty((rows, nv)), np.zeros((rows, 6)), np.empty((rows, nv - 6))
+    adjoint[:] = 0.0
     start = 0
-    for i in range(k):
+    for i in range(len(parent_rotations)):
         r_p, t_p = parent_rotations[i], parent_translations[i]
-        for a in range(3):  # the frame's placement: its parent joint's, times the frame's in the joint
+        for a in range(3):
             positions[i, a] = t_p[a]
             for b in range(3):
                 positions[i, a] += r_p[a, b] * frame_translations[i, b]
+                rotations[i, a, b] = 0.0
                 for c in range(3):
                     rotations[i, a, b] += r_p[a, c] * frame_rotations[i, c, b]
         px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
-        for c in range(nv):  # the joints' spatial Jacobians (world, at the origin) shifted to the frame
+        for c in range(nv):
             on = support[i, c]
             wx, wy, wz = joint_jacobians[3, c], joint_jacobians[4, c], joint_jacobians[5, c]
             jac[start, c] = on * (joint_jacobians[0, c] - (py * wz - pz * wy))
@@ -324,7 +330,7 @@ def _tick_kinematics(
             for c in range(nv - 6):
                 joint_jacobian[start + a, c] = jac[start + a, 6 + c] - (com_jac[a, 6 + c] if a < 3 else 0.0)
         start += sizes[i]
-    return finite, ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian
+    return math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
 
 
 @dataclass(frozen=True)
@@ -624,21 +630,34 @@ class RobotModel:
         pin.ccrba(model, data, q, v)  # A_g; also the joint placements and the CoM
         pin.computeJointJacobians(model, data)  # from those placements
         views = self._views if self._views_follow else _DataViews.of(data, self._parents)
-        finite, ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian = (
-            _tick_kinematics(
-                views.ag,
-                q,
-                v,
-                self.mass,
-                views.com,
-                views.jacobians,
-                views.parent_rotations,
-                views.parent_translations,
-                layout.frame_rotations,
-                layout.frame_translations,
-                layout.sizes,
-                layout.support,
-            )
+        nv, rows, k = self.nv, layout.size, len(layout.names)
+        out = (ag, com, hg, com_jac, com_velocity, rot, positions, rotations, jac, adjoint, joint_jacobian) = (
+            np.empty((6, nv)),
+            np.empty(3),
+            np.empty(6),
+            np.empty((3, nv)),
+            np.empty(3),
+            np.empty((3, 3)),
+            np.empty((k, 3)),
+            np.empty((k, 3, 3)),
+            np.empty((rows, nv)),
+            np.empty((rows, 6)),
+            np.empty((rows, nv - 6)),
+        )
+        finite = _tick_kinematics(
+            views.ag,
+            views.com,
+            views.jacobians,
+            views.parent_rotations,
+            views.parent_translations,
+            q,
+            v,
+            self.mass,
+            layout.frame_rotations,
+            layout.frame_translations,
+            layout.sizes,
+            layout.support,
+            out,
         )
         if not finite:  # Pinocchio computed on it, harmlessly; no terms are returned
             raise SimulationError("state has NaN or Inf")
