@@ -291,10 +291,30 @@ def test_the_arm_impedance_of_a_pushing_hand_acts_in_its_jacobians_null_space() 
     joint_ref, joint_velocity_ref = rng.normal(size=n), rng.normal(size=n)
     kf, df = rng.uniform(10.0, 50.0, size=n), rng.uniform(0.5, 2.0, size=n)
     gains = (*(np.zeros(3) for _ in range(4)), kf, df, np.full(n, 1e9))
-    _, _, tau0 = _feedforward_and_impedance(
-        np.zeros(nv), np.eye(3), np.zeros((3, nv)), q, v, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
-        np.eye(3), np.zeros(3), False, joint_ref, joint_velocity_ref, gains, free_mask, jacobian, hand_rows,
+    tau0 = np.empty(n)
+    _feedforward_and_impedance(
+        np.zeros(nv),
+        np.eye(3),
+        np.zeros((3, nv)),
+        q,
+        v,
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3),
+        np.zeros(3),
+        False,
+        joint_ref,
+        joint_velocity_ref,
+        gains,
+        free_mask,
+        jacobian,
+        hand_rows,
         hand_joints,
+        np.empty(6),
+        np.empty(6),
+        tau0,
     )
     tau_imp = kf * (q[7:] - joint_ref) + df * (v[6:] - joint_velocity_ref)
     np.testing.assert_allclose(tau0[:4], 0.0, atol=0.0)

@@ -158,8 +158,12 @@ def _feedforward_and_impedance(
     jacobian: np.ndarray,
     hand_rows: np.ndarray,
     hand_joints: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 2 and 3 of the module docstring and the joint impedance of step 5, in one compiled pass:
+    desired: np.ndarray,
+    w_imp: np.ndarray,
+    tau0: np.ndarray,
+) -> None:
+    """Steps 2 and 3 of the module docstring and the joint impedance of step 5, in one compiled pass, written
+    into ``(desired, w_imp, tau0)`` (returning arrays from compiled code costs more than allocating them):
     ``(w_d, w_c^imp, tau_0)`` with ``w_d = w_c^ff - w_g - w_c^imp`` and ``tau_0 = tau_ff - S_f^T tau_f^imp``.
 
     ``generalized`` is the RNEA's generalized force on nu, mapped by T_c^{-T} (`ModelTerms.
@@ -173,7 +177,6 @@ def _feedforward_and_impedance(
     g = matvec(rotation, generalized[:3])
     mapped = generalized - tmatvec(com_jacobian, g)
     ang = matvec(rotation, mapped[3:6])
-    desired, w_imp = np.empty(6), np.empty(6)
     omega = matvec(rotation, v[3:6])
     spring = np.zeros(3) if free_base else _spring(rotation, rotation_cmd, sigma)
     for a in range(3):
@@ -204,16 +207,26 @@ def _feedforward_and_impedance(
         correction = t_chain - tmatvec(jac, solve_sym3(gram, matvec(jac, t_chain), 1e-8))
         for c in range(m):
             s_tau_imp[hand_joints[h, c]] += correction[c]
-    return desired, w_imp, mapped[6:] - s_tau_imp
+    for i in range(n):
+        tau0[i] = mapped[6 + i] - s_tau_imp[i]
 
 
 @kernel
 def _torques(
-    tau0: np.ndarray, joint_jacobian: np.ndarray, wrenches: np.ndarray, limit: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(7): ``tau_0 - J'^T w``, and the same clipped to ``limit``."""
-    tau = tau0 - tmatvec(joint_jacobian, wrenches)
-    return tau, np.minimum(np.maximum(tau, -limit), limit)
+    tau0: np.ndarray,
+    joint_jacobian: np.ndarray,
+    wrenches: np.ndarray,
+    limit: np.ndarray,
+    tau: np.ndarray,
+    clipped: np.ndarray,
+) -> None:
+    """(7): ``tau = tau_0 - J'^T w``, and ``clipped`` the same clipped to ``limit``."""
+    for j in range(tau0.shape[0]):
+        t = tau0[j]
+        for i in range(joint_jacobian.shape[0]):
+            t -= joint_jacobian[i, j] * wrenches[i]
+        tau[j] = t
+        clipped[j] = min(max(t, -limit[j]), limit[j])
 
 
 @dataclass(frozen=True)
@@ -592,7 +605,9 @@ class PassivityWbc:
         else:
             generalized = pin.rnea(robot.model, self._rnea_data, terms.q, nu_cmd, nudot_cmd)
         # (5) and the joint impedance, on the free joints and through the null space for point-contact arms.
-        desired, w_imp, tau0 = _feedforward_and_impedance(
+        n = robot.n_joints
+        desired, w_imp, tau0 = np.empty(6), np.empty(6), np.empty(n)
+        _feedforward_and_impedance(
             generalized,
             terms.base_rotation,
             terms.com_jacobian,
@@ -611,6 +626,9 @@ class PassivityWbc:
             cs.free_mask,
             jacobian,
             *cs.hands,
+            desired,
+            w_imp,
+            tau0,
         )
         limited = None
         if self._cmp_limit is not None and cs.feet_only and not cs.releasing:
@@ -632,7 +650,8 @@ class PassivityWbc:
             tau = -self.df * terms.v[6:]  # declared fallback without any feasible distribution: damping only
             clipped = np.minimum(np.maximum(tau, self._neg_limit), self.tau_limit)
         else:
-            tau, clipped = _torques(tau0, jprime, solution.vector, self.tau_limit)  # (7)
+            tau, clipped = np.empty(n), np.empty(n)
+            _torques(tau0, jprime, solution.vector, self.tau_limit, tau, clipped)  # (7)
         self._rotations = (cs.names, rotations)
         end = time.perf_counter()
         timing = {

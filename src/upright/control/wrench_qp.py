@@ -37,7 +37,7 @@ import daqp
 import numpy as np
 
 from upright.control.contacts import Contact
-from upright.jit import kernel, matvec, tmatvec
+from upright.jit import kernel
 from upright.records import record
 
 
@@ -137,6 +137,8 @@ class _QpBuffers:
     torque_rows: slice  # the rows of (22)
     turning: tuple[int, ...]  # the contacts whose rows turn with their frame (rewritten every tick)
     bounded: list[list[Contact] | None]  # [the contact list whose held contacts' bounds ``upper`` holds]
+    hess: np.ndarray  # the cost's Hessian and gradient, refilled every tick (DAQP reads them in its update)
+    grad: np.ndarray
 
     @staticmethod
     def allocate(contacts: list[Contact], n_joints: int) -> _QpBuffers:
@@ -163,6 +165,8 @@ class _QpBuffers:
             slice(row, n_rows),
             tuple(k for k, c in enumerate(contacts) if c.turns_with_frame),
             [None],
+            np.empty((blocks.size, blocks.size)),
+            np.empty(blocks.size),
         )
 
 
@@ -179,13 +183,15 @@ def _fill_qp(
     upper: np.ndarray,
     lower: np.ndarray,
     torque_start: int,
-) -> tuple[np.ndarray, np.ndarray]:
+    hess: np.ndarray,
+    grad: np.ndarray,
+) -> None:
     """The cost of (6), ``H = 2 G^T W G + 2 eps I`` and ``f = -2 G^T W w_d`` with ``G = Ad^T`` (``weight2`` is
-    2 W's diagonal, ``eps2`` 2 eps), and the rows of (22) from ``torque_start`` on, written into ``a``, ``upper``
-    and ``lower``: ``-tau_bar - tau_0 <= -J'^T w <= tau_bar - tau_0``. H is symmetric to the last bit (its upper
-    triangle mirrored), as DAQP's Cholesky reads one triangle."""
+    2 W's diagonal, ``eps2`` 2 eps), written into ``hess`` and ``grad``, and the rows of (22) from
+    ``torque_start`` on, written into ``a``, ``upper`` and ``lower``: ``-tau_bar - tau_0 <= -J'^T w <= tau_bar -
+    tau_0``. H is symmetric to the last bit (its upper triangle mirrored), as DAQP's Cholesky reads one
+    triangle."""
     size, n = adjoint.shape[0], joint_jacobian.shape[1]
-    hess, grad = np.empty((size, size)), np.empty(size)
     for i in range(size):
         grad[i] = 0.0
         for k in range(6):
@@ -202,7 +208,6 @@ def _fill_qp(
             a[torque_start + r, c] = -joint_jacobian[c, r]
         upper[torque_start + r] = tau_limit[r] - tau0[r]
         lower[torque_start + r] = -tau_limit[r] - tau0[r]
-    return hess, grad
 
 
 @kernel
@@ -216,11 +221,27 @@ def _norm2(x: np.ndarray) -> float:
 
 @kernel
 def _at_solution(
-    adjoint: np.ndarray, a: np.ndarray, x: np.ndarray, upper: np.ndarray, lower: np.ndarray, desired: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """What a `WrenchSolution` keeps of a solve: the CoM wrench ``Ad^T w``, ``A w``, and copies of the bounds
-    and of the desired wrench (the buffers are refilled next tick)."""
-    return tmatvec(adjoint, x), matvec(a, x), upper.copy(), lower.copy(), desired.copy()
+    adjoint: np.ndarray,
+    a: np.ndarray,
+    x: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    desired: np.ndarray,
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """What a `WrenchSolution` keeps of a solve, written into ``out``: the CoM wrench ``Ad^T w``, ``A w``, and
+    copies of the bounds and of the desired wrench (the QP's buffers are refilled next tick)."""
+    com_wrench, ax, upper_copy, lower_copy, desired_copy = out
+    for k in range(6):
+        com_wrench[k] = 0.0
+        desired_copy[k] = desired[k]
+        for i in range(adjoint.shape[0]):
+            com_wrench[k] += adjoint[i, k] * x[i]
+    for r in range(a.shape[0]):
+        ax[r] = 0.0
+        for c in range(a.shape[1]):
+            ax[r] += a[r, c] * x[c]
+        upper_copy[r], lower_copy[r] = upper[r], lower[r]
 
 
 class WrenchDistribution:
@@ -271,7 +292,8 @@ class WrenchDistribution:
         if buffers is None:
             buffers = self._buffers[key] = _QpBuffers.allocate(contacts, joint_jacobian.shape[1])
         blocks, a, bu, bl = buffers.blocks, buffers.a, buffers.upper, buffers.lower
-        hess, grad = _fill_qp(
+        hess, grad = buffers.hess, buffers.grad
+        _fill_qp(
             adjoint,
             self._weight2,
             2.0 * self.config.regularization,
@@ -283,6 +305,8 @@ class WrenchDistribution:
             bu,
             bl,
             buffers.torque_rows.start,
+            hess,
+            grad,
         )
         for k in buffers.turning:  # the fixed rows (point contacts) were written once, at allocation
             rows, cols = buffers.places[k]  # the other blocks of these rows stay zero
@@ -315,12 +339,20 @@ class WrenchDistribution:
                 known = all(c.name in self._last for c in contacts)
                 status = QpStatus.FALLBACK_LAST if known else QpStatus.FALLBACK_ZERO
             iterations = 0
-        com_wrench, ax, upper, lower, desired = _at_solution(adjoint, a, x, bu, bl, desired)
+        m = len(bu)
+        kept = com_wrench, ax, upper, lower, desired_copy = (
+            np.empty(6),
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            np.empty(6),
+        )
+        _at_solution(adjoint, a, x, bu, bl, desired, kept)
         return record(
             WrenchSolution,
             status=status,
             com_wrench=com_wrench,
-            desired=desired,
+            desired=desired_copy,
             build_time=build_time,
             solve_time=elapsed,
             iterations=iterations,
