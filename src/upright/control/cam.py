@@ -271,7 +271,7 @@ class CamOptimizer:
             x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, *bounds, sense)
             relaxed = flag != 1
         if c.cam_weight is not None or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
-            w = RELAXED_CAM_WEIGHT if relaxed else c.cam_weight
+            w = RELAXED_CAM_WEIGHT if relaxed or c.cam_weight is None else c.cam_weight
             x = box_qp(*_weighted_cost(a_a, target, desired, w), limit, desired)
         x = np.asarray(x, dtype=float)
         omega = x[:3]
