@@ -206,17 +206,6 @@ class WbcSection:
 
 
 @dataclass(frozen=True)
-class ObserverSection:
-    """The CoM observer (`upright.control.observer.ObserverConfig`): the gains of (23) and (24) (1/s)."""
-
-    velocity_gain: float = ObserverConfig.velocity_gain
-    position_gain: float = ObserverConfig.position_gain
-
-    def observer_config(self) -> ObserverConfig:
-        return ObserverConfig(velocity_gain=self.velocity_gain, position_gain=self.position_gain)
-
-
-@dataclass(frozen=True)
 class DisturbanceSection:
     """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
 
@@ -270,7 +259,7 @@ class Scenario:
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
     wbc: WbcSection = field(default_factory=WbcSection)
     cam: CamSection = field(default_factory=CamSection)
-    observer: ObserverSection = field(default_factory=ObserverSection)
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorsSection = field(default_factory=SensorsSection)
     figures: FiguresSection = field(default_factory=FiguresSection)
