@@ -83,3 +83,31 @@ def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_l
         assert (np.abs(image - rgb).sum(axis=-1) < 30).sum() > 200, rgb
     _, paper = record(build(load_scenario("wall", _wall_shoved(False))))
     assert paper.fall
+
+
+def _shoved_wall(angle: float, impulse: float, at: float, duration: float) -> list[str]:
+    return [
+        f"disturbance.push_force={list(_shove(angle, impulse))}",
+        f"disturbance.push_time={at}",
+        f"disturbance.push_duration={DURATION}",
+        f"run.duration={duration}",
+    ]
+
+
+@pytest.mark.parametrize("angle", range(0, 360, 45))
+def test_the_wall_rise_recovers_a_10_Ns_shove_in_every_direction(angle: int) -> None:
+    """Issue 13's shoves during the rise: 10 N s at 0.6 s (switch 0.35 s, settled 0.74 s unshoven), feet flat."""
+    log, metrics = record(build(load_scenario("wall", _shoved_wall(angle, 10.0, 0.6, 2.6))))
+    assert metrics.success, metrics.failure_reason
+    assert log["foot_tilt_deg"][log["t"] >= 0.6].max() < 1.0
+
+
+@pytest.mark.parametrize("angle", range(0, 360, 45))
+def test_after_the_wall_run_a_20_Ns_shove_is_recovered_in_every_direction(angle: int) -> None:
+    """Issue 13's shoves after settling: 20 N s at 3.5 s in the 8 horizontal directions, feet flat, standing
+    still again (the README's push table; 30 N s forward and backward still fall)."""
+    log, metrics = record(build(load_scenario("wall", _shoved_wall(angle, IMPULSE, 3.5, 6.0))))
+    assert metrics.success, metrics.failure_reason
+    after = log["t"] >= 3.5
+    assert log["foot_tilt_deg"][after].max() < 1.0
+    assert np.linalg.norm(log["com"][after][-1, :2] - log["com"][after][0, :2]) < 0.05  # back where it stood
