@@ -67,6 +67,8 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
      "scene.wall_distance must be in [0.2, 3]"),
     ("unknown CMP limit phase", lambda t: ["run", "wall", "--set", "strategy.cmp_limit=bogus"],
      "strategy.cmp_limit must be one of off, rising, standing, got 'bogus'"),
+    ("negative sensor noise", lambda t: ["run", "wall", "--set", "sensors.joint_position_noise=-1"],
+     "sensors.joint_position_noise must be >= 0, got -1.0"),
     ("unknown friction cone", lambda t: ["run", "wall", "--set", "scene.friction_cone=square"],
      "scene.friction_cone must be one of elliptic, pyramidal, got 'square'"),
     ("multi-line --set", lambda t: ["run", "wall", "--set", "initial.com_x=0.2\nrun.duration=1"],

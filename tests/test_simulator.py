@@ -98,8 +98,8 @@ def test_hold_controller_keeps_talos_up_for_5_s(talos: RobotModel) -> None:
 
 
 def test_measurements_are_delayed_and_noisy(talos: RobotModel) -> None:
-    sensors = SensorConfig(joint_position_noise=0.01, joint_velocity_noise=0.1, delay_ticks=3, seed=4)
-    sim = Simulator(talos, FloorScene(), sensors=sensors)
+    sensors = SensorConfig(joint_position_noise=0.01, joint_velocity_noise=0.1, delay_ticks=3)
+    sim = Simulator(talos, FloorScene(), sensors=sensors, seed=4)
     q = talos.standing_configuration()
     q[2] += 2.0
     sim.reset(q)

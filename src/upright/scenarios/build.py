@@ -22,7 +22,7 @@ from upright.robots.spec import SoleSpec
 from upright.scenarios.config import HAND_SEARCH_STEP, InfeasibleStart, Scenario, ScenarioError
 from upright.sim.mjcf import PhysicsConfig
 from upright.sim.scene import CHAIR_LEG, ChairConfig, ChairScene, Scene, WallConfig, WallScene
-from upright.sim.simulator import Push, SensorConfig, Simulator
+from upright.sim.simulator import Push, Simulator
 
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
 ARMREST_NORMAL = np.array([0.0, 0.0, 1.0])
@@ -326,15 +326,6 @@ def build(s: Scenario) -> Built:
         if d.push_duration > 0
         else ()
     )
-    n = s.sensors
-    sensors = SensorConfig(
-        joint_position_noise=n.joint_position_noise,
-        joint_velocity_noise=n.joint_velocity_noise,
-        base_noise=n.base_noise,
-        base_velocity_noise=n.base_velocity_noise,
-        delay_ticks=n.delay_ticks,
-        seed=s.run.seed,
-    )
     physics = PhysicsConfig(
         mass_scale=s.robot.sim_mass_scale,
         link_mass_spread=s.robot.sim_link_mass_spread,
@@ -342,7 +333,7 @@ def build(s: Scenario) -> Built:
         perturbation_seed=s.run.seed,
         friction_cone=s.scene.friction_cone,
     )
-    sim = Simulator(robot, scene, physics=physics, sensors=sensors, pushes=pushes)
+    sim = Simulator(robot, scene, physics=physics, sensors=s.sensors, pushes=pushes, seed=s.run.seed)
     sim.reset(posture.q)
     check_start_is_upright_and_clear(sim, posture.q, s)
     return Built(s, robot, posture.q, sim, _controller(robot, posture.q, s, scene), notes)

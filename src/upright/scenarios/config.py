@@ -215,18 +215,6 @@ class DisturbanceSection:
 
 
 @dataclass(frozen=True)
-class SensorsSection:
-    """Measurement imperfections, drawn with ``run.seed``: white noise on joint angles (rad) and rates
-    (rad/s), on the base pose (m, rad) and twist (m/s, rad/s), and a delay of whole control ticks."""
-
-    joint_position_noise: float = SensorConfig.joint_position_noise
-    joint_velocity_noise: float = SensorConfig.joint_velocity_noise
-    base_noise: float = SensorConfig.base_noise
-    base_velocity_noise: float = SensorConfig.base_velocity_noise
-    delay_ticks: int = SensorConfig.delay_ticks
-
-
-@dataclass(frozen=True)
 class FiguresSection:
     """Which of the paper's figures each plot reproduces: the label goes into the file name
     (``fig<label>_<plot>.png``, just ``<plot>.png`` when empty) and the title. The wall simulation's are
@@ -261,7 +249,7 @@ class Scenario:
     cam: CamSection = field(default_factory=CamSection)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
-    sensors: SensorsSection = field(default_factory=SensorsSection)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
     figures: FiguresSection = field(default_factory=FiguresSection)
     run: RunSection = field(default_factory=RunSection)
 

@@ -12,6 +12,7 @@ The only inputs are the joint torques (through the motors) and, when a run asks 
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 
@@ -34,7 +35,8 @@ class SensorConfig:
         base_noise: standard deviation on base position (m) and on the base orientation (rad, a small rotation).
         base_velocity_noise: standard deviation on base linear (m/s) and angular (rad/s) velocity.
         delay_ticks: the measurement handed out at tick k is the state of tick k - delay_ticks.
-        seed: noise seed.
+
+    The noise's seed is the run's (`Simulator`'s ``seed``).
     """
 
     joint_position_noise: float = 0.0
@@ -42,20 +44,11 @@ class SensorConfig:
     base_noise: float = 0.0
     base_velocity_noise: float = 0.0
     delay_ticks: int = 0
-    seed: int = 0
 
     def __post_init__(self) -> None:
-        if (
-            min(
-                self.joint_position_noise,
-                self.joint_velocity_noise,
-                self.base_noise,
-                self.base_velocity_noise,
-            )
-            < 0.0
-            or self.delay_ticks < 0
-        ):
-            raise SimulationError("sensor noise levels and delay_ticks must be >= 0")
+        for f in dataclasses.fields(self):  # the scenario's [sensors] section
+            if getattr(self, f.name) < 0:
+                raise SimulationError(f"sensors.{f.name} must be >= 0, got {getattr(self, f.name)}")
 
 
 @dataclass(frozen=True)
@@ -124,8 +117,11 @@ class Simulator:
         sensors: SensorConfig | None = None,
         pushes: tuple[Push, ...] = (),
         control_dt: float = 0.001,
+        seed: int = 0,
     ) -> None:
+        """``seed`` draws the sensor noise (the run's seed)."""
         self.robot = robot
+        self.seed = seed
         self.scene = scene
         self.physics = physics or PhysicsConfig()
         self.sensors = sensors or SensorConfig()
@@ -150,7 +146,7 @@ class Simulator:
                 self._push_bodies.append(m.body(push.body).id)
             except KeyError:
                 raise SimulationError(f"push body {push.body!r} is not a body of the model") from None
-        self._rng = np.random.default_rng(self.sensors.seed)
+        self._rng = np.random.default_rng(self.seed)
         self._history: deque[SimState] = deque(maxlen=self.sensors.delay_ticks + 1)
         self._sensor_adr = {n: m.sensor(n).adr[0] for n in ("imu_quat", "imu_gyro", "imu_acc")}
         self._bad_qacc = 0  # MuJoCo's count of bad-acceleration warnings: a rise means it reset the state
@@ -231,7 +227,7 @@ class Simulator:
         self.data.qvel[:] = self.qvel_from_pin(q, v)
         mujoco.mj_forward(self.model, self.data)
         self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        self._rng = np.random.default_rng(self.sensors.seed)
+        self._rng = np.random.default_rng(self.seed)
         self._history.clear()
         state = self._true_state()
         self._history.append(state)
