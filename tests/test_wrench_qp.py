@@ -174,9 +174,9 @@ def test_rotational_spring_is_zero_at_the_reference_and_restores() -> None:
         assert -rotational_spring(large, ref, stiffness) @ error_rate < 0.0
 
 
-def test_rotational_spring_in_scalars_equals_the_quaternion_formula() -> None:
-    """The scalar spring against 2 R E^T Sigma eps built from Pinocchio's quaternion of R_cmd^T R, for errors
-    on both sides of 120 degrees (the trace formula's branch and Pinocchio's)."""
+def test_the_compiled_rotational_spring_equals_the_quaternion_formula() -> None:
+    """The compiled spring against 2 R E^T Sigma eps built from Pinocchio's quaternion of R_cmd^T R, for errors
+    on both sides of 120 degrees (the trace formula's branch and the largest diagonal entry's)."""
     stiffness = np.array([300.0, 200.0, 100.0])
     rng = np.random.default_rng(14)
     for angle in (0.01, 0.5, 1.5, 2.0, 2.2, 3.0):

@@ -24,8 +24,8 @@ the formula is the exact minimum-norm least-squares solution. So `damped_lstsq` 
 factorization of the smaller Gram matrix ``G`` (``A A^T`` or ``A^T A``) shifted by ``threshold^2``: it exists iff
 every singular value exceeds ``threshold`` (the eigenvalues of ``G`` are the ``s_i^2``), and then
 ``x = A^T G^{-1} b`` (or ``G^{-1} A^T b``) is the same solution (to rounding, ~1e-11 of the largest entry for
-a condition number of 750, as the tests check against the SVD; Talos's matrices stay below 100) for ~10 us.
-Otherwise it takes the SVD.
+a condition number of 750, as the tests check against the SVD; Talos's matrices stay below 100) for ~15 us
+(the Gram matrix and the two Cholesky factorizations, compiled: `upright.linalg`). Otherwise it takes the SVD.
 """
 
 from __future__ import annotations
