@@ -202,7 +202,7 @@ class ModelTerms:
     def from_centroidal_apply(self, x: FloatArray) -> FloatArray:
         """T_c^{-1} x, from paper coordinates to Pinocchio's nu: omega_local = R^T omega_b,
         v_local = R^T (xdot_c - J_w omega_local - J_q qdot) (`RobotModel.centroidal_block`)."""
-        return _from_centroidal(self.base_rotation, self.com_jacobian, np.asarray(x, dtype=float))
+        return from_centroidal(self.base_rotation, self.com_jacobian, np.asarray(x, dtype=float))
 
     def from_centroidal_transpose_apply(self, f: FloatArray) -> FloatArray:
         """T_c^{-T} f: a generalized force on nu, expressed on the paper's coordinates. With g = R f_lin (the
@@ -240,8 +240,8 @@ def _cam_matrix(ag: FloatArray, rotation: FloatArray, com_jacobian: FloatArray) 
 
 
 @kernel
-def _from_centroidal(rotation: FloatArray, com_jacobian: FloatArray, x: FloatArray) -> FloatArray:
-    """`ModelTerms.from_centroidal_apply`."""
+def from_centroidal(rotation: FloatArray, com_jacobian: FloatArray, x: FloatArray) -> FloatArray:
+    """T_c^{-1} x (`ModelTerms.from_centroidal_apply`), from the base rotation R_b and J_com."""
     out = x.copy()
     for i in range(3):
         out[3 + i] = rotation[0, i] * x[3] + rotation[1, i] * x[4] + rotation[2, i] * x[5]  # R^T omega_b

@@ -135,7 +135,7 @@ class _Layout:
 
 
 @kernel
-def _split(
+def _task(
     abar: np.ndarray,
     adjusted: np.ndarray,
     unchanged: np.ndarray,
@@ -143,19 +143,41 @@ def _split(
     omega_ref: np.ndarray,
     joint_velocity_ref: np.ndarray,
     free: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(Abar_a, Abar_u xdot_u^ref)`` of (9): the adjusted columns of Abar, and the CAM that the unchanged
-    coordinates' references induce (``xdot^ref = (xdot_c^ref, omega_b^ref, qdot_free^ref)``)."""
-    a_a = np.empty((3, adjusted.shape[0]))
+    l_ref: np.ndarray,
+    rotation: np.ndarray,
+    rotation_error: np.ndarray,
+    waist_gain: float,
+    joint_ref: np.ndarray,
+    adjusted_arms: np.ndarray,
+    arm_positions: np.ndarray,
+    arm_index: np.ndarray,
+    arm_gain: float,
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """The terms of (9) and (10), written into ``out`` = ``(Abar_a, Abar_u xdot_u^ref, target, xdot_a^d)``: the
+    adjusted columns of Abar, the CAM that the unchanged coordinates' references induce (``xdot^ref =
+    (xdot_c^ref, omega_b^ref, qdot_free^ref)``), the CAM (9) leaves to the adjusted ones, ``l_c^ref - Abar_u
+    xdot_u^ref``, and the desired adjusted rates (10): the waist's ``omega^ref + K_p R log(R^T R^ref)`` (the
+    rotation error ``rotation_error`` in the waist frame, turned to the world), each adjusted arm joint's
+    ``qdot^ref + K_p (q^ref - q^opt)``."""
+    a_a, cam, target, desired = out
     for c in range(adjusted.shape[0]):
         for i in range(3):
             a_a[i, c] = abar[i, adjusted[c]]
-    cam = np.zeros(3)
+    cam[:] = 0.0
     for c in unchanged:
         rate = com_velocity_ref[c] if c < 3 else omega_ref[c - 3] if c < 6 else joint_velocity_ref[free[c - 6]]
         for i in range(3):
             cam[i] += abar[i, c] * rate
-    return a_a, cam
+    for i in range(3):
+        target[i] = l_ref[i] - cam[i]  # (9)
+        error = (
+            rotation[i, 0] * rotation_error[0] + rotation[i, 1] * rotation_error[1] + rotation[i, 2] * rotation_error[2]
+        )
+        desired[i] = omega_ref[i] + waist_gain * error  # (10)
+    for k in range(adjusted_arms.shape[0]):
+        j = adjusted_arms[k]
+        desired[3 + k] = joint_velocity_ref[j] + arm_gain * (joint_ref[j] - arm_positions[arm_index[k]])
 
 
 @kernel
@@ -172,6 +194,56 @@ def _weighted_cost(
             hess[i, j] = weight * (a_a[0, i] * a_a[0, j] + a_a[1, i] * a_a[1, j] + a_a[2, i] * a_a[2, j])
         hess[i, i] += 1.0
     return hess, grad
+
+
+@kernel
+def _integrate(
+    rotation: np.ndarray,
+    arm_positions: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    arm_index: np.ndarray,
+    x: np.ndarray,
+    dt: float,
+    a_a: np.ndarray,
+    unchanged_cam: np.ndarray,
+    l_ref: np.ndarray,
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> float:
+    """One step of x_a^opt with the optimizer's ``x = (omega_b, qdot_arms)``, written into ``out`` = ``(R_b,
+    arm positions, their copy, arm rates, CAM)``: R_b turned by exp(omega_b dt) (Rodrigues; its series below
+    1e-6 rad), the adjusted arm joints (``arm_index``) moved by their rates and kept in the joint limits, the
+    rates those moves make, and the CAM ``Abar_a x + Abar_u xdot_u^ref`` that results; returns ``|CAM - l_ref|``
+    (the residual of (9))."""
+    new_rotation, arms, arms_kept, qdot, cam = out
+    wx, wy, wz = x[0] * dt, x[1] * dt, x[2] * dt
+    theta2 = wx * wx + wy * wy + wz * wz
+    if theta2 < 1e-12:
+        s, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0  # sin(t)/t, (1 - cos(t))/t^2
+    else:
+        theta = math.sqrt(theta2)
+        s, c = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+    turn = np.empty((3, 3))  # I + s [w]x + c [w]x^2
+    turn[0, 0], turn[0, 1], turn[0, 2] = 1.0 - c * (wy * wy + wz * wz), -s * wz + c * wx * wy, s * wy + c * wx * wz
+    turn[1, 0], turn[1, 1], turn[1, 2] = s * wz + c * wx * wy, 1.0 - c * (wx * wx + wz * wz), -s * wx + c * wy * wz
+    turn[2, 0], turn[2, 1], turn[2, 2] = -s * wy + c * wx * wz, s * wx + c * wy * wz, 1.0 - c * (wx * wx + wy * wy)
+    for i in range(3):
+        for j in range(3):
+            new_rotation[i, j] = turn[i, 0] * rotation[0, j] + turn[i, 1] * rotation[1, j] + turn[i, 2] * rotation[2, j]
+    qdot[:] = 0.0
+    for k in range(arm_index.shape[0]):
+        qdot[arm_index[k]] = x[3 + k]
+    for j in range(arms.shape[0]):
+        moved = min(max(arm_positions[j] + dt * qdot[j], lower[j]), upper[j])  # x_a^opt stays in the limits
+        qdot[j] = (moved - arm_positions[j]) / dt
+        arms[j] = arms_kept[j] = moved
+    residual = 0.0
+    for i in range(3):
+        cam[i] = unchanged_cam[i]
+        for k in range(x.shape[0]):
+            cam[i] += a_a[i, k] * x[k]
+        residual += (cam[i] - l_ref[i]) ** 2
+    return math.sqrt(residual)
 
 
 @kernel
@@ -253,17 +325,13 @@ class CamOptimizer:
         abar = self.abar(terms, contacts, free)
         layout = self._layout(free, adjusted_arms)
         adjusted, unchanged, arm_idx, limit = layout.adjusted, layout.unchanged, layout.arm_index, layout.limit
-        a_a, unchanged_cam = _split(abar, adjusted, unchanged, com_velocity_ref, omega_ref, joint_velocity_ref, free)
-        target = l_ref - unchanged_cam  # (9)
-        rot_err = self.rotation.dot(pin.log3(self.rotation.T.dot(rotation_ref)))  # x_a^ref - x_a^opt, world
-        desired = np.concatenate(
-            [
-                omega_ref + c.waist_gain * rot_err,  # (10)
-                joint_velocity_ref[adjusted_arms]
-                + c.arm_gain * (joint_ref[adjusted_arms] - self.arm_positions[arm_idx]),
-            ]
-        )
         k = len(adjusted)
+        rot_err = pin.log3(self.rotation.T.dot(rotation_ref))  # x_a^ref - x_a^opt, in the waist frame
+        task = a_a, unchanged_cam, target, desired = np.empty((3, k)), np.empty(3), np.empty(3), np.empty(k)
+        _task(
+            abar, adjusted, unchanged, com_velocity_ref, omega_ref, joint_velocity_ref, free, l_ref, self.rotation,
+            rot_err, c.waist_gain, joint_ref, adjusted_arms, self.arm_positions, arm_idx, c.arm_gain, task,
+        )  # fmt: skip
         relaxed = False
         if c.cam_weight is None:  # (9) an equality beside the rate limits
             sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
@@ -274,26 +342,29 @@ class CamOptimizer:
             w = RELAXED_CAM_WEIGHT if relaxed or c.cam_weight is None else c.cam_weight
             x = box_qp(*_weighted_cost(a_a, target, desired, w), limit, desired)
         x = np.asarray(x, dtype=float)
-        omega = x[:3]
-        self.rotation = pin.exp3(omega * dt).dot(self.rotation)
-        qdot = np.zeros(len(self.arm_joints))
-        qdot[arm_idx] = x[3:]
-        # x_a^opt stays in the joint limits
-        moved = np.minimum(np.maximum(self.arm_positions + dt * qdot, self._lower), self._upper)
-        qdot = (moved - self.arm_positions) / dt
-        self.arm_positions = moved
-        cam = a_a.dot(x) + unchanged_cam
-        residual = cam - l_ref
+        n_arms = len(self.arm_joints)
+        out = rotation, arms, arms_kept, qdot, cam = (
+            np.empty((3, 3)),
+            np.empty(n_arms),
+            np.empty(n_arms),
+            np.empty(n_arms),
+            np.empty(3),
+        )
+        residual = _integrate(
+            self.rotation, self.arm_positions, self._lower, self._upper, arm_idx, x, dt, a_a, unchanged_cam, l_ref,
+            out,
+        )  # fmt: skip
+        self.rotation, self.arm_positions = rotation, arms
         return record(
             CamSolution,
-            base_rotation=self.rotation.copy(),
-            base_angular_velocity=omega,
-            arm_positions=self.arm_positions.copy(),
+            base_rotation=rotation,  # replaced, never changed in place (`adopt_waist` replaces it too)
+            base_angular_velocity=x[:3],
+            arm_positions=arms_kept,  # a copy: `adopt_arms` changes the state in place
             arm_velocities=qdot,
             adjusted_arm_joints=np.asarray(adjusted_arms),
             cam=cam,
             cam_ref=l_ref.copy(),
-            equality_residual=math.sqrt(float(residual.dot(residual))),
+            equality_residual=residual,
             relaxed=relaxed,
         )
 

@@ -50,7 +50,7 @@ import pinocchio as pin
 
 from upright.control.cmp import CmpLimit, CmpLimitConfig, limit_com_wrench, support_range, usable_corners
 from upright.control.contacts import Contact, PointContact, SurfaceContact
-from upright.control.motion import motion_rhs, motion_solver
+from upright.control.motion import commanded_nu, motion_rhs, motion_solver
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
 from upright.jit import kernel, matvec, tmatvec
@@ -721,14 +721,16 @@ class PassivityWbc:
             or nonzero(ref.joint_accelerations[free])
         ):
             return self._zero_nv, self._zero_nv, omega  # a still reference commands no motion
-        vc = np.concatenate([ref.com_velocity, omega])
-        ac = np.concatenate([ref.com_acceleration, alpha])
-        k0 = 3 if ref.free_base else 0  # unknowns: (omega_b, qdot) or qdot
         adjoint = terms.contact_stack.adjoint[terms.contact_rows(cs.staying)]
-        rhs = motion_rhs(adjoint, vc, ac, ref.joint_velocities[free], ref.joint_accelerations[free])
-        sol = motion_solver(terms, cs.staying, free, bool(k0)).solve(rhs)
-        if k0:
-            vc[3:], ac[3:] = sol[:3, 0], sol[:3, 1]
-        nu = terms.from_centroidal_apply(np.concatenate([vc, sol[k0:, 0]]))
-        nudot = terms.from_centroidal_apply(np.concatenate([ac, sol[k0:, 1]]))
-        return nu, nudot, vc[3:].copy()
+        rhs = motion_rhs(
+            adjoint, ref.com_velocity, omega, ref.com_acceleration, alpha, ref.joint_velocities[free],
+            ref.joint_accelerations[free],
+        )  # fmt: skip
+        solution = motion_solver(terms, cs.staying, free, ref.free_base).solve(rhs)
+        nv = len(terms.v)
+        out = nu, nudot, omega_b = np.empty(nv), np.empty(nv), np.empty(3)
+        commanded_nu(
+            terms.base_rotation, terms.com_jacobian, ref.com_velocity, omega, ref.com_acceleration, alpha, solution,
+            ref.free_base, out,
+        )  # fmt: skip
+        return nu, nudot, omega_b
