@@ -238,6 +238,7 @@ class StandUp:
         self.ticks: list[StandUpTick] = []
         self._base_rotation0 = pin.Quaternion(self.q0[3:7]).matrix()
         self._standing = robot.standing_configuration()[7:]
+        self._posture_change = self._standing - self.q0[7:]  # the planned joints' way from the start to standing
         self.max_height = robot.standing_com_height + self.config.max_height_gain
         self.min_height = robot.standing_com_height - self.config.min_height_drop
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
@@ -419,17 +420,18 @@ class StandUp:
         joints[arms[mask]] = sol.arm_positions[mask]
         joint_vel[arms[mask]] = sol.arm_velocities[mask]
         joint_acc[arms[mask]] = 0.0
-        reference = WbcReference(
-            planned.com,
-            planned.com_velocity,
-            planned.com_acceleration,
-            sol.base_rotation,
-            sol.base_angular_velocity,
-            np.zeros(3),
-            joints,
-            joint_vel,
-            joint_acc,
-            planned.free_base,
+        reference = record(
+            WbcReference,
+            com=planned.com,
+            com_velocity=planned.com_velocity,
+            com_acceleration=planned.com_acceleration,
+            base_rotation=sol.base_rotation,
+            base_angular_velocity=sol.base_angular_velocity,
+            base_angular_acceleration=np.zeros(3),
+            joint_positions=joints,
+            joint_velocities=joint_vel,
+            joint_accelerations=joint_acc,
+            free_base=planned.free_base,
         )
         return reference, sol
 
@@ -523,9 +525,8 @@ class StandUp:
         rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world
         alpha_b = dds * self._base_log_world
-        joints = self.q0[7:] + s * (self._standing - self.q0[7:])
-        joint_vel = ds * (self._standing - self.q0[7:])
-        joint_acc = dds * (self._standing - self.q0[7:])
+        posture = self._posture_change
+        joints, joint_vel, joint_acc = self.q0[7:] + s * posture, ds * posture, dds * posture
         for hand, t_r in self._released_at.items():
             idx = self._arm_joints[hand]
             sa, dsa, ddsa = quintic(t, t_r, cfg.posture_time)
@@ -534,7 +535,19 @@ class StandUp:
             joint_vel[idx], joint_acc[idx] = dsa * delta, ddsa * delta
         seated = any(seat in self.wbc.contacts for seat in self._seat)
         free_base = seated and self.phase is not Phase.BALANCE
-        reference = WbcReference(com, vel, acc, rot, omega, alpha_b, joints, joint_vel, joint_acc, free_base)
+        reference = record(
+            WbcReference,
+            com=com,
+            com_velocity=vel,
+            com_acceleration=acc,
+            base_rotation=rot,
+            base_angular_velocity=omega,
+            base_angular_acceleration=alpha_b,
+            joint_positions=joints,
+            joint_velocities=joint_vel,
+            joint_accelerations=joint_acc,
+            free_base=free_base,
+        )
         return reference, dcm.dcm(com, vel, self.b), dcm.vrp(com, acc, self.b)
 
     def _pendulum(self, x: float, xd: float, xdd: float) -> tuple[float, float, float]:
