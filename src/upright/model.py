@@ -163,8 +163,8 @@ class ModelTerms:
         return memo[key]  # type: ignore[return-value]
 
     def contact_rows(self, names: tuple[str, ...]) -> np.ndarray | slice:
-        """The rows of these contacts, in this order, in `contact_stack`'s arrays (a slice when they are all of
-        them in the stack's order)."""
+        """The rows of these contacts, in this order, in `contact_stack`'s arrays (a slice when they are
+        consecutive there, e.g. the feet, which come first)."""
         return self.robot.contact_rows(names)
 
     @cached_property
@@ -496,11 +496,10 @@ class RobotModel:
         rows = self._row_cache.get(names)
         if rows is None:
             layout = self._layout
-            if names == layout.names:
-                rows = slice(0, layout.size)
-            else:
-                index = [np.arange(layout.rows[n].start, layout.rows[n].stop) for n in names]
-                rows = np.concatenate(index) if index else np.zeros(0, dtype=int)
+            index = [np.arange(layout.rows[n].start, layout.rows[n].stop) for n in names]
+            rows = np.concatenate(index) if index else np.zeros(0, dtype=int)
+            if len(rows) and np.array_equal(rows, np.arange(rows[0], rows[0] + len(rows))):
+                rows = slice(int(rows[0]), int(rows[0]) + len(rows))  # consecutive (the feet): a view, not a copy
             self._row_cache[names] = rows
         return rows
 

@@ -135,6 +135,23 @@ class _Layout:
 
 
 @kernel
+def _abar(a: np.ndarray, left: np.ndarray, adjoint: np.ndarray) -> np.ndarray:
+    """Abar of (8) from A and ``left = A_q X`` (X the damped pseudo-inverse of (3)'s matrix): ``(A[:, :6] -
+    left[:, :rows] Ad, left[:, rows:])``, ``rows`` the contacts' rows."""
+    rows, n_free = adjoint.shape[0], left.shape[1] - adjoint.shape[0]
+    out = np.empty((3, 6 + n_free))
+    for i in range(3):
+        for j in range(6):
+            s = a[i, j]
+            for r in range(rows):
+                s -= left[i, r] * adjoint[r, j]
+            out[i, j] = s
+        for k in range(n_free):
+            out[i, 6 + k] = left[i, rows + k]
+    return out
+
+
+@kernel
 def _task(
     abar: np.ndarray,
     adjusted: np.ndarray,
@@ -297,14 +314,10 @@ class CamOptimizer:
         motion)."""
         names = tuple(contacts)
         adjoint = terms.contact_stack.adjoint[terms.contact_rows(names)]
-        rows = adjoint.shape[0]
         a = terms.cam_matrix
         # qdot = X [-Ad v_c; qdot_free] with X the damped pseudo-inverse of (3)'s matrix; only A_q X is needed
         left = motion_solver(terms, names, free).left_solve(a[:, 6:])
-        out = np.empty((3, 6 + len(free)))
-        out[:, :6] = a[:, :6] - left[:, :rows].dot(adjoint)
-        out[:, 6:] = left[:, rows:]
-        return out
+        return _abar(a, left, adjoint)
 
     def solve(
         self,

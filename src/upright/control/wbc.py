@@ -537,8 +537,11 @@ class PassivityWbc:
 
     # -- per tick ----------------------------------------------------------------------------------------
     def _stack_index(self, names: tuple[str, ...]) -> slice | np.ndarray:
+        """The contacts' indices in a `ContactStack`: a slice when they are consecutive there (a view)."""
         index = [self.robot.contact_stack_index(n) for n in names]
-        return slice(0, len(index)) if index == list(range(len(self.robot.contact_specs))) else np.array(index, int)
+        if index and index == list(range(index[0], index[0] + len(index))):
+            return slice(index[0], index[0] + len(index))
+        return np.array(index, int)
 
     def _contact_set(self, t: float) -> _ContactSet:
         """The active contacts at ``t`` (the released ones dropped), as a cached `_ContactSet`."""
