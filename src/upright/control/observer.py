@@ -63,18 +63,13 @@ class CoMObserver:
             self.reset(position, velocity)
         assert self._x is not None
         c = self.config
-        self._x, self._xd, acc = _step(
-            self._x,
-            self._xd,
-            np.asarray(com_force, dtype=float),
-            np.asarray(position, dtype=float),
-            np.asarray(velocity, dtype=float),
-            self.mass,
-            self.dt,
-            c.velocity_gain,
-            c.position_gain,
-        )
-        return record(CoMEstimate, position=self._x.copy(), velocity=self._xd.copy(), acceleration=acc)
+        x, xd, acc = np.empty(3), np.empty(3), np.empty(3)
+        _step(
+            self._x, self._xd, np.asarray(com_force, dtype=float), np.asarray(position, dtype=float),
+            np.asarray(velocity, dtype=float), self.mass, self.dt, c.velocity_gain, c.position_gain, x, xd, acc,
+        )  # fmt: skip
+        self._x, self._xd = x, xd  # replaced every tick, never changed in place: the estimate may hold them
+        return record(CoMEstimate, position=x, velocity=xd, acceleration=acc)
 
 
 @kernel
@@ -88,11 +83,13 @@ def _step(
     dt: float,
     velocity_gain: float,
     position_gain: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(23) and (24): the new position and velocity estimates, and the acceleration estimate."""
-    acc, new_xd, new_x = force / mass, np.empty(3), np.empty(3)
-    acc[2] -= GRAVITY
+    new_x: np.ndarray,
+    new_xd: np.ndarray,
+    acc: np.ndarray,
+) -> None:
+    """(23) and (24): the new position and velocity estimates and the acceleration estimate, written into
+    ``new_x``, ``new_xd`` and ``acc``."""
     for i in range(3):
+        acc[i] = force[i] / mass - (GRAVITY if i == 2 else 0.0)
         new_xd[i] = xd[i] + dt * (acc[i] + velocity_gain * (velocity[i] - xd[i]))  # (23)
         new_x[i] = x[i] + dt * (new_xd[i] + position_gain * (position[i] - x[i]))  # (24)
-    return new_x, new_xd, acc
