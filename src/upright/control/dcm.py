@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from upright.jit import kernel
 from upright.physics import GRAVITY
 
 
@@ -88,20 +89,39 @@ class LinearVrpPlan:
     b: float
 
     def vrp(self, t: float) -> float:
-        s = min(max(t / self.horizon, 0.0), 1.0)
-        return self.v0 + s * (self.v_final - self.v0)
+        return _linear_vrp(self.v0, self.v_final, self.horizon, t)
 
     def xi(self, t: float) -> float:
-        b, T = self.b, self.horizon
-        slope = (self.v_final - self.v0) / T
-        if t <= T:
-            return self.vrp(t) + b * slope + (self.xi0 - self.v0 - b * slope) * math.exp(t / b)
-        xi_t = self.v_final + b * slope + (self.xi0 - self.v0 - b * slope) * math.exp(T / b)
-        return self.v_final + (xi_t - self.v_final) * math.exp((t - T) / b)
+        return _linear_vrp_dcm(self.xi0, self.v0, self.v_final, self.horizon, self.b, t)
 
     def com_step(self, x: float, t: float, dt: float) -> tuple[float, float, float]:
         """(x, xdot, xddot) of the CoM one step ``dt`` after (x, t): xdot = (xi - x)/b, xddot = (x - v)/b^2."""
-        xdot = (self.xi(t) - x) / self.b
-        x_next = x + dt * xdot
-        xdot_next = (self.xi(t + dt) - x_next) / self.b
-        return x_next, xdot_next, (x_next - self.vrp(t + dt)) / (self.b * self.b)
+        return _com_step(self.xi0, self.v0, self.v_final, self.horizon, self.b, x, t, dt)
+
+
+@kernel
+def _linear_vrp(v0: float, v_final: float, horizon: float, t: float) -> float:
+    """`LinearVrpPlan.vrp`."""
+    s = min(max(t / horizon, 0.0), 1.0)
+    return v0 + s * (v_final - v0)
+
+
+@kernel
+def _linear_vrp_dcm(xi0: float, v0: float, v_final: float, horizon: float, b: float, t: float) -> float:
+    """`LinearVrpPlan.xi`."""
+    slope = (v_final - v0) / horizon
+    if t <= horizon:
+        return _linear_vrp(v0, v_final, horizon, t) + b * slope + (xi0 - v0 - b * slope) * math.exp(t / b)
+    xi_t = v_final + b * slope + (xi0 - v0 - b * slope) * math.exp(horizon / b)
+    return v_final + (xi_t - v_final) * math.exp((t - horizon) / b)
+
+
+@kernel
+def _com_step(
+    xi0: float, v0: float, v_final: float, horizon: float, b: float, x: float, t: float, dt: float
+) -> tuple[float, float, float]:
+    """`LinearVrpPlan.com_step`, compiled."""
+    xdot = (_linear_vrp_dcm(xi0, v0, v_final, horizon, b, t) - x) / b
+    x_next = x + dt * xdot
+    xdot_next = (_linear_vrp_dcm(xi0, v0, v_final, horizon, b, t + dt) - x_next) / b
+    return x_next, xdot_next, (x_next - _linear_vrp(v0, v_final, horizon, t + dt)) / (b * b)

@@ -63,6 +63,7 @@ from upright.control.contacts import SurfaceContact
 from upright.control.observer import CoMObserver, ObserverConfig
 from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
 from upright.errors import UprightError
+from upright.jit import kernel
 from upright.model import ModelTerms, RobotModel
 from upright.physics import GRAVITY
 from upright.records import record
@@ -188,6 +189,26 @@ class StandUpTick:
     wbc: WbcResult
 
 
+@kernel
+def _along(
+    start: np.ndarray,
+    end: np.ndarray,
+    joints: np.ndarray,
+    s: float,
+    ds: float,
+    dds: float,
+    out: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """Joints ``joints`` on the way from ``start`` (one entry per joint listed) to ``end[joints]`` at the point
+    ``(s, s', s'')`` of a profile: positions, rates and accelerations written into ``out`` at those joints."""
+    positions, rates, accelerations = out
+    for k in range(joints.shape[0]):
+        j = joints[k]
+        delta = end[j] - start[k]
+        positions[j] = start[k] + s * delta
+        rates[j], accelerations[j] = ds * delta, dds * delta
+
+
 class StandUp:
     """Drives a `PassivityWbc` through the phases of the module docstring. ``command(terms, t)`` makes it a
     controller for `upright.run.simulate`; ``ticks`` keeps every tick's `StandUpTick`; ``events`` the times."""
@@ -238,7 +259,7 @@ class StandUp:
         self.ticks: list[StandUpTick] = []
         self._base_rotation0 = pin.Quaternion(self.q0[3:7]).matrix()
         self._standing = robot.standing_configuration()[7:]
-        self._posture_change = self._standing - self.q0[7:]  # the planned joints' way from the start to standing
+        self._joint_indices = np.arange(robot.n_joints)
         self.max_height = robot.standing_com_height + self.config.max_height_gain
         self.min_height = robot.standing_com_height - self.config.min_height_drop
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
@@ -525,14 +546,12 @@ class StandUp:
         rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world
         alpha_b = dds * self._base_log_world
-        posture = self._posture_change
-        joints, joint_vel, joint_acc = self.q0[7:] + s * posture, ds * posture, dds * posture
-        for hand, t_r in self._released_at.items():
-            idx = self._arm_joints[hand]
+        n = len(self._standing)
+        posture = joints, joint_vel, joint_acc = np.empty(n), np.empty(n), np.empty(n)
+        _along(self.q0[7:], self._standing, self._joint_indices, s, ds, dds, posture)
+        for hand, t_r in self._released_at.items():  # a released arm from where it let go
             sa, dsa, ddsa = quintic(t, t_r, cfg.posture_time)
-            delta = self._standing[idx] - self._arm_start[hand]
-            joints[idx] = self._arm_start[hand] + sa * delta
-            joint_vel[idx], joint_acc[idx] = dsa * delta, ddsa * delta
+            _along(self._arm_start[hand], self._standing, self._arm_joints[hand], sa, dsa, ddsa, posture)
         seated = any(seat in self.wbc.contacts for seat in self._seat)
         free_base = seated and self.phase is not Phase.BALANCE
         reference = record(
