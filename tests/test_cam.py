@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from upright.control.balance import foot_contacts
-from upright.control.cam import CamOptimizer, CamOptimizerConfig, CamReference, CamReferenceConfig
+from upright.control.cam import CamConfig, CamOptimizer, CamReference, CamReferenceConfig
 from upright.control.contacts import ContactConfig
 from upright.control.wbc import PassivityWbc
 from upright.model import RobotModel
@@ -126,7 +126,7 @@ def test_an_adopted_waist_is_where_the_next_solve_starts(talos: RobotModel, stan
 
 
 def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, standing) -> None:
-    """With ``cam_weight`` w, (9) is a cost beside (10): the step solves (I + w Abar_a' Abar_a) x = x^d + w
+    """With ``weight`` w, (9) is a cost beside (10): the step solves (I + w Abar_a' Abar_a) x = x^d + w
     Abar_a' (l_ref - Abar_u xdot_u) (no rate limit active), gives the posture law alone at w = 0, and its CAM
     error shrinks toward the equality's as w grows."""
     q, terms, free, active = standing
@@ -139,13 +139,11 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     joint_ref = q[7:].copy()
     joint_ref[arms] += 0.05  # the arms off their reference too
 
-    def step(weight: float | None):
-        opt = CamOptimizer(
-            rot, q[7:], arms, talos.position_lower, talos.position_upper, CamOptimizerConfig(cam_weight=weight)
-        )
+    def step(weight: float):
+        opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper, CamConfig(weight=weight))
         return opt.solve(terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3)
 
-    cfg = CamOptimizerConfig()
+    cfg = CamConfig()
     desired = np.concatenate(
         [cfg.waist_gain * (rot @ pin.log3(rot.T @ rot_ref)), cfg.arm_gain * 0.05 * np.ones(len(arms))]
     )
@@ -165,7 +163,7 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     np.testing.assert_allclose(np.concatenate([mid.base_angular_velocity, mid.arm_velocities]), closed, atol=1e-7)
     residuals = [step(weight).equality_residual for weight in (0.0, 0.01, 0.1, 1.0, 100.0)]
     assert all(a > b for a, b in zip(residuals, residuals[1:], strict=False))
-    assert residuals[-1] < 0.01 * residuals[0] and step(None).equality_residual < 1e-9
+    assert residuals[-1] < 0.01 * residuals[0] and step(-1.0).equality_residual < 1e-9
 
 
 def test_box_qp_equals_daqp_inside_and_at_the_limits() -> None:

@@ -90,23 +90,32 @@ RELAXED_CAM_WEIGHT = 1e4  # (rad/s)^2 per (N m s)^2: (9) as a cost where its equ
 
 
 @dataclass(frozen=True)
-class CamOptimizerConfig:
-    """Posture gains K_p of (10) (1/s) and rate limits (rad/s) of the adjusted DoFs.
+class CamConfig:
+    """The CAM's configuration, the scenario's ``[cam]`` section: the whole-body motion optimizer's posture gains
+    K_p of (10) (1/s) and the rate limits (rad/s) of the adjusted DoFs, and K_d^l (1/s) and K_p^l (1/s^2) of the
+    CAM reference (21) (``reference_kd``, ``reference_kp``; its geometry comes from the robot's soles).
 
-    ``adjust_arms``: the arms whose hands have let go join the waist among the adjusted DoFs, as printed; false
-    leaves them on their planned way to the standing pose (the optimizer adjusts only the waist), beyond the
-    paper. The optimizer is kinematic: where the arms cannot execute its motion (Talos's shoulders at their
-    torque bound after the hands let go) the plan is a fiction and the arms held out load the waist joint.
-    ``cam_weight``: None keeps (9) as an equality, as printed. A weight w ((rad/s)^2 per (N m s)^2) makes (9)
-    a cost ``w ||Abar_a xdot_a - (l_c^ref - Abar_u xdot_u^ref)||^2`` beside the posture's (10), beyond the
+    ``arms``: the arms whose hands have let go join the waist among the adjusted DoFs, as printed; false leaves
+    them on their planned way to the standing pose (the optimizer adjusts only the waist), beyond the paper. The
+    optimizer is kinematic: where the arms cannot execute its motion (Talos's shoulders at their torque bound
+    after the hands let go) the plan is a fiction and the arms held out load the waist joint.
+    ``weight``: negative keeps (9) as an equality, as printed. A weight w >= 0 ((rad/s)^2 per (N m s)^2) makes
+    (9) a cost ``w ||Abar_a xdot_a - (l_c^ref - Abar_u xdot_u^ref)||^2`` beside the posture's (10), beyond the
     paper: the waist and arms then return toward their reference also where (9) alone would fix them."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
     waist_rate_limit: float = 3.0
     arm_rate_limit: float = 3.0
-    cam_weight: float | None = None
-    adjust_arms: bool = True
+    weight: float = -1.0
+    arms: bool = True
+    reference_kd: float = CamReferenceConfig.kd
+    reference_kp: float = CamReferenceConfig.kp
+
+    @property
+    def equality(self) -> bool:
+        """(9) an equality (a negative weight), as printed."""
+        return self.weight < 0.0
 
 
 @dataclass(frozen=True)
@@ -297,9 +306,9 @@ class CamOptimizer:
         arm_joints: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
-        config: CamOptimizerConfig | None = None,
+        config: CamConfig | None = None,
     ) -> None:
-        self.config = config or CamOptimizerConfig()
+        self.config = config or CamConfig()
         self.rotation = np.array(base_rotation, dtype=float)
         self.arm_joints = np.asarray(arm_joints, dtype=int)
         self.arm_positions = np.array(joint_positions, dtype=float)[self.arm_joints]
@@ -346,13 +355,13 @@ class CamOptimizer:
             rot_err, c.waist_gain, joint_ref, adjusted_arms, self.arm_positions, arm_idx, c.arm_gain, task,
         )  # fmt: skip
         relaxed = False
-        if c.cam_weight is None:  # (9) an equality beside the rate limits
+        if c.equality:  # (9) an equality beside the rate limits
             sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
             bounds = (np.concatenate([limit, target]), np.concatenate([-limit, target]))
             x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, *bounds, sense)
             relaxed = flag != 1
-        if c.cam_weight is not None or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
-            w = RELAXED_CAM_WEIGHT if relaxed or c.cam_weight is None else c.cam_weight
+        if not c.equality or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
+            w = RELAXED_CAM_WEIGHT if relaxed else c.weight
             x = box_qp(*_weighted_cost(a_a, target, desired, w), limit, desired)
         x = np.asarray(x, dtype=float)
         n_arms = len(self.arm_joints)

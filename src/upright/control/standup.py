@@ -57,7 +57,7 @@ import pinocchio as pin
 
 from upright.control import dcm
 from upright.control.balance import quintic
-from upright.control.cam import CamOptimizer, CamOptimizerConfig, CamReference, CamReferenceConfig, CamSolution
+from upright.control.cam import CamConfig, CamOptimizer, CamReference, CamReferenceConfig, CamSolution
 from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import SurfaceContact
 from upright.control.observer import CoMObserver, ObserverConfig
@@ -222,18 +222,17 @@ class StandUp:
         dt: float = 0.001,
         *,
         observer: ObserverConfig | None = None,
-        cam: CamOptimizerConfig | None = None,
-        cam_gains: tuple[float, float] = (CamReferenceConfig.kd, CamReferenceConfig.kp),
+        cam: CamConfig | None = None,
         standing_cop_margin: float | None = None,
     ) -> None:
-        """``observer``: the gains of (23)-(24); ``cam``: the motion optimizer (10); ``cam_gains``: K_d^l (1/s)
-        and K_p^l (1/s^2) of (21); ``standing_cop_margin``: None, or the feet's CoP margin (m) from the moment
+        """``observer``: the gains of (23)-(24); ``cam``: the motion optimizer (8)-(10) and the gains of the CAM
+        reference (21); ``standing_cop_margin``: None, or the feet's CoP margin (m) from the moment
         the robot has settled (the standing robot's feet stay flat with the CoP nearer their edges than the
         push needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper."""
         self.robot = robot
         self.wbc = wbc
         self.config = config or StandUpConfig()
-        self.cam_config = cam or CamOptimizerConfig()
+        self.cam_config = cam or CamConfig()
         self.standing_cop_margin = standing_cop_margin
         self.dt = dt
         self.q0 = np.array(q0, dtype=float)
@@ -287,7 +286,8 @@ class StandUp:
         self._elbow_threshold = {hand: self._detach_angle(float(self.q0[7 + j])) for hand, j in self._elbow.items()}
         self._arm_joints = {h: wbc.chain(h) for h in self._hands}
         self._last_force = np.array([0.0, 0.0, robot.mass * GRAVITY])
-        self.cam_reference = CamReference(CamReferenceConfig(self.x_cor, self.x_off, self.x_th, *cam_gains))
+        gains = (self.cam_config.reference_kd, self.cam_config.reference_kp)
+        self.cam_reference = CamReference(CamReferenceConfig(self.x_cor, self.x_off, self.x_th, *gains))
         all_arms = np.concatenate([self._arm_joints[h] for h in self._hands])
         self.cam_optimizer = CamOptimizer(
             self._base_rotation0, self.q0[7:], all_arms, robot.position_lower, robot.position_upper, self.cam_config
@@ -397,7 +397,7 @@ class StandUp:
         self, t: float, terms: ModelTerms, planned: WbcReference, l_ref: np.ndarray
     ) -> tuple[WbcReference, CamSolution]:
         """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
-        `CamOptimizerConfig.adjust_arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
+        `CamConfig.arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
         one in the command. The optimizer gives positions and rates; their acceleration feedforward is left at
         zero (differencing the QP's rates turns every change of regime of the CAM reference into a torque
         spike), so the WBC follows them by its impedance."""
@@ -410,7 +410,7 @@ class StandUp:
             self.cam_optimizer.adopt_waist(terms.base_rotation)
         adjusted = []
         for hand in self._hands:
-            if hand not in active and self.cam_config.adjust_arms:
+            if hand not in active and self.cam_config.arms:
                 if hand not in self._adopted:  # the double-support problem starts where the arm is
                     self.cam_optimizer.adopt_arms(terms.q[7:], self._arm_joints[hand])
                     self._adopted.add(hand)

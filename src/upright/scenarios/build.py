@@ -80,8 +80,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) ->
         q0,
         s.strategy,
         observer=s.observer,
-        cam=s.cam.optimizer_config(),
-        cam_gains=(s.cam.reference_kd, s.cam.reference_kp),
+        cam=s.cam,
         standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
     )
 

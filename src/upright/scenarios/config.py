@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from upright.control.cam import CamOptimizerConfig, CamReferenceConfig
+from upright.control.cam import CamConfig
 from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
@@ -116,35 +116,6 @@ class ContactSection:
     foot_cop_margin: float = 0.03
     standing_cop_margin: float = -1.0
     seat_min_normal_force: float = 10.0
-
-
-@dataclass(frozen=True)
-class CamSection:
-    """The whole-body motion optimizer (see `upright.control.cam.CamOptimizerConfig`): the posture gains K_p
-    of (10) (1/s), the rate limits of the waist and arms (rad/s); ``weight``: negative keeps (9) an
-    equality, as printed; a weight >= 0 ((rad/s)^2 per (N m s)^2) makes it a cost beside (10), beyond the
-    paper; ``arms``: the arms join the waist in the optimizer once their hands let go, as printed (false: the
-    waist only, beyond the paper); ``reference_kd`` (1/s) and ``reference_kp`` (1/s^2): K_d^l and K_p^l of the
-    CAM reference (21)."""
-
-    waist_gain: float = CamOptimizerConfig.waist_gain
-    arm_gain: float = CamOptimizerConfig.arm_gain
-    waist_rate_limit: float = CamOptimizerConfig.waist_rate_limit
-    arm_rate_limit: float = CamOptimizerConfig.arm_rate_limit
-    weight: float = -1.0
-    arms: bool = True
-    reference_kd: float = CamReferenceConfig.kd
-    reference_kp: float = CamReferenceConfig.kp
-
-    def optimizer_config(self) -> CamOptimizerConfig:
-        return CamOptimizerConfig(
-            waist_gain=self.waist_gain,
-            arm_gain=self.arm_gain,
-            waist_rate_limit=self.waist_rate_limit,
-            arm_rate_limit=self.arm_rate_limit,
-            cam_weight=None if self.weight < 0.0 else self.weight,
-            adjust_arms=self.arms,
-        )
 
 
 # The gains of `WbcConfig` tuned on Talos (90.272 kg; mean principal moment of its composite inertia about the
@@ -246,7 +217,7 @@ class Scenario:
     contact: ContactSection = field(default_factory=ContactSection)
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
     wbc: WbcSection = field(default_factory=WbcSection)
-    cam: CamSection = field(default_factory=CamSection)
+    cam: CamConfig = field(default_factory=CamConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorConfig = field(default_factory=SensorConfig)
