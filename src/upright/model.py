@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.errors import RobotSpecError, SimulationError
-from upright.jit import kernel, matvec
+from upright.jit import kernel, matvec, tmatvec
 from upright.records import record
 from upright.robots.spec import HandSpec, RobotSpec, SoleSpec
 
@@ -208,12 +208,7 @@ class ModelTerms:
         """T_c^{-T} f: a generalized force on nu, expressed on the paper's coordinates. With g = R f_lin (the
         linear part, world-aligned): ``(g, R (f_ang - J_w^T g), f_q - J_q^T g)``, the transpose of
         `from_centroidal_apply`."""
-        r = self.base_rotation
-        g = r.dot(f[:3])
-        out = f - g.dot(self.com_jacobian)  # (f_lin - R^T g = 0, f_ang - J_w^T g, f_q - J_q^T g)
-        out[:3] = g
-        out[3:6] = r.dot(out[3:6])
-        return out
+        return from_centroidal_transpose(self.base_rotation, self.com_jacobian, np.asarray(f, dtype=float))
 
 
 @kernel
@@ -249,6 +244,17 @@ def from_centroidal(rotation: FloatArray, com_jacobian: FloatArray, x: FloatArra
     shifted = x[:3] - matvec(com_jacobian, out)  # xdot_c - J_w omega_local - J_q qdot
     for i in range(3):
         out[i] = rotation[0, i] * shifted[0] + rotation[1, i] * shifted[1] + rotation[2, i] * shifted[2]
+    return out
+
+
+@kernel
+def from_centroidal_transpose(rotation: FloatArray, com_jacobian: FloatArray, f: FloatArray) -> FloatArray:
+    """T_c^{-T} f (`ModelTerms.from_centroidal_transpose_apply`): ``(g, R (f_ang - J_w^T g), f_q - J_q^T g)`` with
+    g = R f_lin; its linear rows ``f_lin - R^T g`` vanish and are replaced by g."""
+    g = matvec(rotation, f[:3])
+    out = f - tmatvec(com_jacobian, g)
+    out[3:6] = matvec(rotation, out[3:6].copy())
+    out[:3] = g
     return out
 
 
@@ -331,6 +337,14 @@ def _tick_kinematics(
                 joint_jacobian[start + a, c] = jac[start + a, 6 + c] - (com_jac[a, 6 + c] if a < 3 else 0.0)
         start += sizes[i]
     return math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
+
+
+def as_slice(index: np.ndarray) -> np.ndarray | slice:
+    """``index`` as a slice when its entries are consecutive (e.g. the feet's rows, which come first in a
+    `ContactStack`): indexing by it is then a view, not a copy."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 @dataclass(frozen=True)
@@ -497,9 +511,7 @@ class RobotModel:
         if rows is None:
             layout = self._layout
             index = [np.arange(layout.rows[n].start, layout.rows[n].stop) for n in names]
-            rows = np.concatenate(index) if index else np.zeros(0, dtype=int)
-            if len(rows) and np.array_equal(rows, np.arange(rows[0], rows[0] + len(rows))):
-                rows = slice(int(rows[0]), int(rows[0]) + len(rows))  # consecutive (the feet): a view, not a copy
+            rows = as_slice(np.concatenate(index) if index else np.zeros(0, dtype=int))
             self._row_cache[names] = rows
         return rows
 

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.control.motion import motion_solver
-from upright.jit import kernel
+from upright.jit import kernel, matvec
 from upright.linalg import cholesky, cholesky_solve
 from upright.model import ModelTerms
 from upright.records import record
@@ -263,13 +263,8 @@ def _integrate(
         moved = min(max(arm_positions[j] + dt * qdot[j], lower[j]), upper[j])  # x_a^opt stays in the limits
         qdot[j] = (moved - arm_positions[j]) / dt
         arms[j] = arms_kept[j] = moved
-    residual = 0.0
-    for i in range(3):
-        cam[i] = unchanged_cam[i]
-        for k in range(x.shape[0]):
-            cam[i] += a_a[i, k] * x[k]
-        residual += (cam[i] - l_ref[i]) ** 2
-    return math.sqrt(residual)
+    cam[:] = unchanged_cam + matvec(a_a, x)
+    return math.sqrt(((cam - l_ref) ** 2).sum())
 
 
 @kernel

@@ -54,7 +54,7 @@ from upright.control.motion import commanded_nu, motion_rhs, motion_solver
 from upright.control.wrench_qp import QpStatus, WrenchDistribution, WrenchQpConfig, WrenchSolution
 from upright.errors import UprightError
 from upright.jit import kernel, matvec, tmatvec
-from upright.model import ModelTerms, RobotModel
+from upright.model import ModelTerms, RobotModel, as_slice, from_centroidal_transpose
 from upright.physics import GRAVITY
 from upright.records import record
 
@@ -173,17 +173,14 @@ def _feedforward_and_impedance(
     impedance through N^T = I - J^T (J J^T + 1e-8 I)^{-1} J: the point contacts' rows on their arms' joints are
     block diagonal (an arm's joints move its hand alone), one 3 x 3 system per hand."""
     k_c, d_c, sigma, b_b, kf, df, half_limit = gains
-    # T_c^{-T}: (g, R (f_ang - J_w^T g), f_q - J_q^T g) with g = R f_lin
-    g = matvec(rotation, generalized[:3])
-    mapped = generalized - tmatvec(com_jacobian, g)
-    ang = matvec(rotation, mapped[3:6])
+    mapped = from_centroidal_transpose(rotation, com_jacobian, generalized)  # (w_c^ff - w_g, tau_ff)
     omega = matvec(rotation, v[3:6])
     spring = np.zeros(3) if free_base else _spring(rotation, rotation_cmd, sigma)
     for a in range(3):
         w_imp[a] = k_c[a] * (com[a] - com_ref[a]) + d_c[a] * (com_velocity[a] - com_velocity_ref[a])
         w_imp[3 + a] = spring[a] + b_b[a] * (omega[a] - omega_cmd[a])
-        desired[a] = g[a] - w_imp[a]
-        desired[3 + a] = ang[a] - w_imp[3 + a]
+        desired[a] = mapped[a] - w_imp[a]
+        desired[3 + a] = mapped[3 + a] - w_imp[3 + a]
     n = joint_ref.shape[0]
     tau_imp = np.empty(n)
     for i in range(n):
@@ -221,12 +218,9 @@ def _torques(
     clipped: np.ndarray,
 ) -> None:
     """(7): ``tau = tau_0 - J'^T w``, and ``clipped`` the same clipped to ``limit``."""
-    for j in range(tau0.shape[0]):
-        t = tau0[j]
-        for i in range(joint_jacobian.shape[0]):
-            t -= joint_jacobian[i, j] * wrenches[i]
-        tau[j] = t
-        clipped[j] = min(max(t, -limit[j]), limit[j])
+    tau[:] = tau0 - tmatvec(joint_jacobian, wrenches)
+    for j in range(tau.shape[0]):
+        clipped[j] = min(max(tau[j], -limit[j]), limit[j])
 
 
 @dataclass(frozen=True)
@@ -538,10 +532,7 @@ class PassivityWbc:
     # -- per tick ----------------------------------------------------------------------------------------
     def _stack_index(self, names: tuple[str, ...]) -> slice | np.ndarray:
         """The contacts' indices in a `ContactStack`: a slice when they are consecutive there (a view)."""
-        index = [self.robot.contact_stack_index(n) for n in names]
-        if index and index == list(range(index[0], index[0] + len(index))):
-            return slice(index[0], index[0] + len(index))
-        return np.array(index, int)
+        return as_slice(np.array([self.robot.contact_stack_index(n) for n in names], dtype=int))
 
     def _contact_set(self, t: float) -> _ContactSet:
         """The active contacts at ``t`` (the released ones dropped), as a cached `_ContactSet`."""

@@ -37,7 +37,7 @@ import daqp
 import numpy as np
 
 from upright.control.contacts import Contact
-from upright.jit import kernel
+from upright.jit import kernel, matvec, tmatvec
 from upright.records import record
 
 
@@ -232,16 +232,9 @@ def _at_solution(
     """What a `WrenchSolution` keeps of a solve, written into ``out``: the CoM wrench ``Ad^T w``, ``A w``, and
     copies of the bounds and of the desired wrench (the QP's buffers are refilled next tick)."""
     com_wrench, ax, upper_copy, lower_copy, desired_copy = out
-    for k in range(6):
-        com_wrench[k] = 0.0
-        desired_copy[k] = desired[k]
-        for i in range(adjoint.shape[0]):
-            com_wrench[k] += adjoint[i, k] * x[i]
-    for r in range(a.shape[0]):
-        ax[r] = 0.0
-        for c in range(a.shape[1]):
-            ax[r] += a[r, c] * x[c]
-        upper_copy[r], lower_copy[r] = upper[r], lower[r]
+    com_wrench[:] = tmatvec(adjoint, x)
+    ax[:] = matvec(a, x)
+    upper_copy[:], lower_copy[:], desired_copy[:] = upper, lower, desired
 
 
 class WrenchDistribution:
