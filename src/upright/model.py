@@ -339,6 +339,26 @@ def _tick_kinematics(
     return math.isfinite(q.sum() + v.sum())  # any NaN or Inf makes the sum one
 
 
+def _mirror_inertias(model: pin.Model, spec: RobotSpec) -> None:
+    """Apply the spec's `RobotSpec.mirrored_inertias` to ``model`` (in place): the rotational inertia I of the
+    source body, turned into the world at the neutral configuration, reflected by S = diag(1, -1, 1) (an
+    inertia tensor maps as S I S under a reflection) and turned into the target body's frame."""
+    if not spec.mirrored_inertias:
+        return
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    reflection = np.diag([1.0, -1.0, 1.0])
+    for target, source in spec.mirrored_inertias.items():
+        for joint in (target, source):
+            if not model.existJointName(joint):
+                raise RobotSpecError(f"robot {spec.name!r}: mirrored joint {joint!r} is not in {spec.urdf.name}")
+        it, js = model.getJointId(target), model.getJointId(source)
+        turn = data.oMi[it].rotation.T @ reflection @ data.oMi[js].rotation
+        inertia = model.inertias[it]
+        rotational = turn @ model.inertias[js].inertia @ turn.T
+        model.inertias[it] = pin.Inertia(inertia.mass, inertia.lever.copy(), rotational)
+
+
 def as_slice(index: np.ndarray) -> np.ndarray | slice:
     """``index`` as a slice when its entries are consecutive (e.g. the feet's rows, which come first in a
     `ContactStack`): indexing by it is then a view, not a copy."""
@@ -434,6 +454,7 @@ class RobotModel:
         for joint in (*spec.locked_joints, *spec.actuated_joints):
             if joint not in names:
                 raise RobotSpecError(f"robot {spec.name!r}: joint {joint!r} is not in {spec.urdf.name}")
+        _mirror_inertias(full, spec)
         q_lock = pin.neutral(full)
         lock_ids = []
         for joint, angle in spec.locked_joints.items():

@@ -295,7 +295,8 @@ class StandUp:
         self._adopted: set[str] = set()
         self._last_optimized: WbcReference | None = None
         self._arm_masks: dict[bytes, np.ndarray] = {}  # adjusted arm joints -> which of the optimizer's arms
-        self._base_log = pin.log3(self._base_rotation0.T)  # the base's rotation to upright, base frame
+        upright = pin.Quaternion(robot.standing_configuration()[3:7]).matrix()  # the base as it stands
+        self._base_log = pin.log3(self._base_rotation0.T @ upright)  # the base's rotation to upright, base frame
         self._base_log_world = self._base_rotation0 @ self._base_log
 
     # -- per tick ----------------------------------------------------------------------------------------

@@ -132,6 +132,10 @@ class RobotSpec:
         armature: rotor inertia reflected to every actuated joint (kg m^2), used by both models alike.
         collision_skip_links: links that get no collision geometry in MuJoCo (besides those replaced by the
             soles and hands), e.g. tiny sensor links.
+        mirrored_inertias: joint name -> joint name: the body the first joint moves takes the rotational
+            inertia (about its CoM) of the second's, mirrored across the base's x-z plane at the neutral
+            configuration; its mass and CoM stay the URDF's. For a URDF that gives one side's links no
+            rotational inertia (iCub's right leg), applied to both models alike.
         collision_capsule_links: links whose collision meshes MuJoCo replaces by the capsule it fits to their
             bounding box rather than by the box itself: long links (a shank) whose box's corners reach far
             beyond the mesh, into the floor as the shank tilts.
@@ -154,6 +158,7 @@ class RobotSpec:
     armature: float = 0.0
     collision_skip_links: tuple[str, ...] = ()
     collision_capsule_links: tuple[str, ...] = ()
+    mirrored_inertias: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def actuated_joints(self) -> tuple[str, ...]:

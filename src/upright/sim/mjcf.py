@@ -42,6 +42,7 @@ from upright.errors import SimulationError
 from upright.model import RobotModel
 from upright.physics import GRAVITY
 from upright.robots.spec import SoleSpec
+from upright.sim.meshes import file_axes, readable_by_mujoco, triangles
 from upright.sim.scene import CHAIR_LEG, ChairScene, Scene, WallScene
 
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch env geoms only
@@ -356,15 +357,23 @@ class MjcfBuilder:
         )
 
     def _mesh(self, obj: pin.GeometryObject) -> str:
+        """The asset name of ``obj``'s mesh: the file itself when MuJoCo reads its format, else its triangles
+        as Pinocchio loaded them, written inline in the link's z-up metres (`upright.sim.meshes`)."""
         key = (str(obj.meshPath), _fmt(obj.meshScale))
         if key not in self._mesh_names:
             name = f"mesh{len(self._mesh_names)}_{Path(obj.meshPath).stem}"
-            ET.SubElement(self._assets, "mesh", name=name, file=str(obj.meshPath), scale=key[1])
+            if readable_by_mujoco(obj.meshPath):
+                ET.SubElement(self._assets, "mesh", name=name, file=str(obj.meshPath), scale=key[1])
+            else:
+                axes = file_axes(obj.meshPath)
+                vertices, faces = triangles(obj.geometry)
+                vertices = axes.unit * vertices @ axes.rotation.T
+                ET.SubElement(self._assets, "mesh", name=name, vertex=_fmt(vertices.ravel()), face=_fmt(faces.ravel()))
             self._mesh_names[key] = name
         return self._mesh_names[key]
 
     def _write_visual(self, obj: pin.GeometryObject) -> None:
-        if not obj.meshPath or Path(obj.meshPath).suffix.lower() not in (".stl", ".obj"):
+        if not type(obj.geometry).__name__.startswith("BVHModel"):  # a mesh, not a primitive shape
             return
         geom = ET.SubElement(
             self._bodies[obj.parentJoint],
@@ -378,7 +387,7 @@ class MjcfBuilder:
             mass="0",
         )
         color = np.array(obj.meshColor, dtype=float)
-        if np.allclose(color, 0.0) or np.allclose(color[:3], 0.9):
+        if np.allclose(color[:3], 0.0) or np.allclose(color[:3], 0.9):  # unset, pure black or near white: gray
             color = np.array([0.55, 0.57, 0.6, 1.0])
         geom.set("rgba", _fmt(color))
         _set_pose(geom, obj.placement)
