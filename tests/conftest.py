@@ -6,9 +6,9 @@ import pytest
 
 from upright.check_robot import random_state
 from upright.model import RobotModel
-from upright.robots import get_robot_spec
+from upright.robots import ROBOTS, get_robot_spec
 
-ROBOT_NAMES = ("talos", "g1")
+ROBOT_NAMES = tuple(ROBOTS)  # every registered robot
 __all__ = ["ROBOT_NAMES", "random_state"]  # random_state: for the tests that import it from here
 
 

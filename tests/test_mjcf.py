@@ -62,7 +62,9 @@ def test_soles_and_hands_match_the_spec(robot: RobotModel) -> None:
                 local = np.array([sx, sy, -1.0]) * m.geom_size[g]
                 corners.append(d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3) @ local)
         corners_arr = np.array(corners)
-        np.testing.assert_allclose(corners_arr[:, 2], 0.0, atol=1e-6)
+        # within 5 um: iCub's URDF legs differ by 2e-5 rad at the standing pose (its right sole is pitched by
+        # that when the left is level), 1.7 um at the toe
+        np.testing.assert_allclose(corners_arr[:, 2], 0.0, atol=5e-6)
         site = d.site(sole.name).xpos
         np.testing.assert_allclose(corners_arr[:, 0].min() - site[0], sole.x_range[0], atol=1e-6)
         np.testing.assert_allclose(corners_arr[:, 0].max() - site[0], sole.x_range[1], atol=1e-6)
@@ -158,7 +160,11 @@ def test_link_perturbation_is_seeded_bounded_and_per_link(talos: RobotModel) -> 
         PhysicsConfig(link_mass_spread=1.0)
 
 
-SHANKS = {"talos": ("leg_left_4_link", "leg_right_4_link"), "g1": ("left_knee_link", "right_knee_link")}
+SHANKS = {
+    "talos": ("leg_left_4_link", "leg_right_4_link"),
+    "g1": ("left_knee_link", "right_knee_link"),
+    "icub": ("l_lower_leg", "r_lower_leg"),
+}
 
 
 def test_capsule_links_get_the_capsule_of_their_box(robot: RobotModel) -> None:

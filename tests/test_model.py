@@ -118,7 +118,9 @@ def test_mass_matrix_is_symmetric_with_armature(robot: RobotModel) -> None:
 def test_standing_configuration_puts_soles_flat_at_origin(robot: RobotModel) -> None:
     q = robot.standing_configuration()
     left, right = (robot.frame_placement(q, s.name) for s in robot.spec.soles)
-    np.testing.assert_allclose([left.translation[2], right.translation[2]], 0.0, atol=1e-9)
+    # the soles' mean at z = 0; each within 0.2 um of it (iCub's URDF legs differ by 0.16 um)
+    np.testing.assert_allclose(left.translation[2] + right.translation[2], 0.0, atol=1e-12)
+    np.testing.assert_allclose([left.translation[2], right.translation[2]], 0.0, atol=2e-7)
     np.testing.assert_allclose(0.5 * (left.translation[:2] + right.translation[:2]), 0.0, atol=1e-9)
     np.testing.assert_allclose(left.rotation, np.eye(3), atol=1e-6)
     np.testing.assert_allclose(right.rotation, np.eye(3), atol=1e-3)

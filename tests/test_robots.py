@@ -56,7 +56,7 @@ def test_elbow_straight_angle_is_where_the_arm_is_longest(robot: RobotModel) -> 
 
 
 def test_unknown_robot_names_the_known_ones() -> None:
-    with pytest.raises(RobotSpecError, match=r"unknown robot 'toro' \(known: g1, talos\)"):
+    with pytest.raises(RobotSpecError, match=r"unknown robot 'toro' \(known: g1, icub, talos\)"):
         get_robot_spec("toro")
 
 

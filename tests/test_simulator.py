@@ -151,5 +151,5 @@ def test_the_deepest_penetration_is_how_far_the_soles_start_below_the_floor(robo
     assert sim.deepest_penetration() == (0.0, "")  # 1 mm above: nothing touches
     sim.reset(q - 0.012 * np.eye(len(q))[2])
     depth, body = sim.deepest_penetration()
-    assert depth == pytest.approx(0.012, abs=1e-6)
+    assert depth == pytest.approx(0.012, abs=5e-6)  # iCub's right toe 2 um lower than its left (URDF)
     assert body in {sim.body_of_contact(s.name) for s in robot.spec.soles}

@@ -35,7 +35,7 @@ def test_every_scenario_stands_up(nominal) -> None:
     # Events in the paper's order: push, hands detach, switch, settled. On the wall the arms reach the elbow
     # threshold during the push and the hands let go before the switch (IV-B1); elsewhere they let go with it.
     assert ev.push_start < ev.switch < ev.settled <= 3.1
-    cause = "singularity" if scenario.name in ("wall", "g1-wall", "g1-wall-50n") else "switch"
+    cause = "singularity" if scenario.name in ("wall", "g1-wall", "g1-wall-50n", "icub-wall") else "switch"
     assert ev.detach_cause == {"left_hand": cause, "right_hand": cause}
     for detach in (ev.hand_detach_left, ev.hand_detach_right):
         assert detach is not None and ev.push_start < detach <= ev.switch
@@ -78,6 +78,7 @@ def test_every_scenario_stands_up(nominal) -> None:
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
         "g1-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
         "g1-wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
+        "icub-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
     }[scenario.name]
     for name in names:  # each figure has its data drawn: the measured (blue) and commanded (red) lines
         image = (plt.imread(out / name)[..., :3] * 255).astype(int)

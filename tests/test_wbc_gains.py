@@ -65,15 +65,18 @@ def test_a_gain_out_of_range_names_its_key() -> None:
 
 
 def test_a_joint_s_inertia_is_twice_the_kinetic_energy_of_its_unit_velocity(robot: RobotModel) -> None:
-    """Against Pinocchio's kinetic energy (forward kinematics and body velocities, not crba) of each joint
-    moving alone at 1 rad/s (its rotor's energy, of the model's armature, included)."""
+    """Against Pinocchio's kinetic energy of the bodies (forward kinematics and body velocities, not crba) of
+    each joint moving alone at 1 rad/s, plus its rotor's, armature / 2 (added here: Pinocchio 3.x's kinetic
+    energy leaves the armature of an unaligned revolute joint out, as iCub's are)."""
     import pinocchio as pin
 
-    q, data = robot.standing_configuration(), robot.model.createData()
+    bodies = pin.Model(robot.model)
+    bodies.armature[:] = 0.0
+    q, data = robot.standing_configuration(), bodies.createData()
     for i in range(robot.n_joints):
         v = np.zeros(robot.nv)
         v[6 + i] = 1.0
-        energy = pin.computeKineticEnergy(robot.model, data, q, v)
+        energy = pin.computeKineticEnergy(bodies, data, q, v) + 0.5 * robot.model.armature[6 + i]
         assert robot.joint_inertia[i] == pytest.approx(2.0 * energy, rel=1e-9)
 
 

@@ -6,10 +6,11 @@ from collections.abc import Callable
 
 from upright.errors import RobotSpecError
 from upright.robots.g1 import g1
+from upright.robots.icub import icub
 from upright.robots.spec import HandSpec, RobotSpec, SoleSpec
 from upright.robots.talos import talos
 
-ROBOTS: dict[str, Callable[[], RobotSpec]] = {"talos": talos, "g1": g1}
+ROBOTS: dict[str, Callable[[], RobotSpec]] = {"talos": talos, "g1": g1, "icub": icub}
 
 
 def get_robot_spec(name: str) -> RobotSpec:
