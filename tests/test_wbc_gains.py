@@ -8,30 +8,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from upright.control.wbc import WbcConfig, joint_impedance
+from upright.control.wbc import PassivityWbc, WbcConfig, joint_impedance
 from upright.model import RobotModel
 from upright.scenarios import load_scenario
-from upright.scenarios.config import ScenarioError, WbcSection
+from upright.scenarios.config import ScenarioError
 from upright.scenarios.run import run_scenario
 
 
 def test_the_defaults_are_talos_s_tuned_gains(talos: RobotModel) -> None:
-    tuned, config = WbcConfig(), WbcSection().wbc_config(talos.mass, talos.standing_inertia)
-    for name in ("com_stiffness", "com_damping", "base_stiffness", "base_damping"):
-        np.testing.assert_allclose(getattr(config, name), getattr(tuned, name), rtol=1e-12, err_msg=name)
+    k, d, kb, db = WbcConfig().impedance(talos.mass, talos.standing_inertia)
+    np.testing.assert_allclose([k, d, kb, db], [1500.0, 300.0, 400.0, 40.0], rtol=1e-12)
+    assert PassivityWbc(talos).impedance == (k, d, kb, db)
 
 
 def test_a_lighter_robot_gets_the_same_frequencies(robot: RobotModel) -> None:
     """K_c = m w^2 and D_c = 2 zeta m w on each robot's mass (and the base's on its inertia): the CoM's
     closed-loop dynamics, a spring-damper on the mass, have the same frequency and damping on every robot."""
-    section = WbcSection()
-    config = section.wbc_config(robot.mass, robot.standing_inertia)
-    k, d = config.com_stiffness[0], config.com_damping[0]
-    assert math.sqrt(k / robot.mass) == pytest.approx(section.com_frequency, rel=1e-12)
-    assert d / (2.0 * math.sqrt(k * robot.mass)) == pytest.approx(section.com_damping_ratio, rel=1e-12)
-    kb, db = config.base_stiffness[0], config.base_damping[0]
-    assert math.sqrt(kb / robot.standing_inertia) == pytest.approx(section.base_frequency, rel=1e-12)
-    assert db / (2.0 * math.sqrt(kb * robot.standing_inertia)) == pytest.approx(section.base_damping_ratio, rel=1e-12)
+    config = WbcConfig()
+    k, d, kb, db = PassivityWbc(robot, config).impedance
+    assert math.sqrt(k / robot.mass) == pytest.approx(config.com_frequency, rel=1e-12)
+    assert d / (2.0 * math.sqrt(k * robot.mass)) == pytest.approx(config.com_damping_ratio, rel=1e-12)
+    assert math.sqrt(kb / robot.standing_inertia) == pytest.approx(config.base_frequency, rel=1e-12)
+    assert db / (2.0 * math.sqrt(kb * robot.standing_inertia)) == pytest.approx(config.base_damping_ratio, rel=1e-12)
 
 
 def test_the_standing_inertia_is_the_mean_composite_inertia(robot: RobotModel) -> None:
@@ -124,3 +122,13 @@ def test_g1_stands_up_under_10_ms_of_delay_with_its_scenario_s_base_damping(tmp_
     assert scenario.wbc.base_damping_ratio == pytest.approx(0.2)
     metrics = run_scenario(scenario, tmp_path, video=False, plots=False).metrics
     assert metrics.success and metrics.events.settled is not None and metrics.events.settled < 1.0
+
+
+def test_the_wrench_qp_s_weights_are_scenario_keys() -> None:
+    """[wbc.qp] is the QP's `WrenchQpConfig` itself; a bad value names its key."""
+    scenario = load_scenario("wall", ["wbc.qp.moment_weight=[5.0, 5.0, 5.0]", "wbc.qp.regularization=1e-3"])
+    assert scenario.wbc.qp.moment_weight == (5.0, 5.0, 5.0) and scenario.wbc.qp.regularization == 1e-3
+    with pytest.raises(ScenarioError, match=r"wbc.qp.regularization must be in \(0, 1000\], got 0"):
+        load_scenario("wall", ["wbc.qp.regularization=0"])
+    with pytest.raises(ScenarioError, match=r"wbc.com_damping_ratio must be >= 0, got -1"):
+        load_scenario("wall", ["wbc.com_damping_ratio=-1"])

@@ -28,10 +28,9 @@ import pinocchio as pin
 
 from upright.control.balance import BalanceController, foot_contacts
 from upright.control.contacts import ContactConfig
-from upright.control.wbc import PassivityWbc, WbcReference
+from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel, tilt_from_vertical
 from upright.run import simulate
-from upright.scenarios.config import WbcSection
 from upright.sim.scene import FloorScene
 from upright.sim.simulator import Simulator
 from upright.video import FRAMED_COM_HEIGHT
@@ -131,7 +130,7 @@ def check_stands(robot: RobotModel, duration: float = 5.0) -> Check:
     sim = Simulator(robot, FloorScene())
     q0 = robot.standing_configuration()
     sim.reset(q0)
-    wbc = PassivityWbc(robot, WbcSection().wbc_config(robot.mass, robot.standing_inertia))
+    wbc = PassivityWbc(robot, WbcConfig())  # the [wbc] defaults, scaled to the robot
     for contact in foot_contacts(robot, ContactConfig(friction=0.8, cop_margin=foot_cop_margin(robot))):
         wbc.add_contact(contact)
     terms = robot.update(q0, np.zeros(robot.nv))

@@ -47,23 +47,26 @@ class TickSummary:
 
 
 class BalanceController:
-    """Runs a `PassivityWbc` on ``reference(t)``; releases contact ``name`` at ``releases[name]`` (s)."""
+    """Runs a `PassivityWbc` on ``reference(t)``; releases contact ``name`` at ``releases[name]`` (s), each over
+    ``release_time`` (s)."""
 
     def __init__(
         self,
         wbc: PassivityWbc,
         reference: Callable[[float], WbcReference],
         releases: Mapping[str, float] | None = None,
+        release_time: float = 0.2,
     ) -> None:
         self.wbc = wbc
         self.reference = reference
         self.pending = dict(releases or {})
+        self.release_time = release_time
         self.history: list[TickSummary] = []
 
     def command(self, terms: ModelTerms, t: float) -> WbcResult:
         for name, when in list(self.pending.items()):
             if t >= when - 1e-12:
-                self.wbc.release(name, t)
+                self.wbc.release(name, t, self.release_time)
                 del self.pending[name]
         result = self.wbc.command(terms, self.reference(t), t)
         self.history.append(

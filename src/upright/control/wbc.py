@@ -223,15 +223,26 @@ def _torques(
         clipped[j] = min(max(tau[j], -limit[j]), limit[j])
 
 
+# The CoM and base gains tuned on Talos (90.272 kg; mean principal moment of its composite inertia about the CoM
+# at the standing pose 11.162 kg m^2): 1500 N/m and 300 N s/m on the CoM, 400 N m/rad and 40 N m s/rad on the
+# base. `WbcConfig`'s defaults are these as frequencies and damping ratios, so that every robot gets them scaled.
+TUNED_MASS, TUNED_INERTIA = 90.272192, 11.162418160462716
+_COM_K, _COM_D, _BASE_K, _BASE_D = 1500.0, 300.0, 400.0, 40.0
+
+
 @dataclass(frozen=True)
 class WbcConfig:
-    """Gains and limits of the whole-body controller.
+    """Gains and limits of the whole-body controller, in quantities that do not depend on the robot's size (the
+    scenario's ``[wbc]`` section, so that one scenario serves a 28 kg and a 90 kg humanoid alike).
 
     Attributes:
-        com_stiffness: K_c, diagonal (N/m) per world axis.
-        com_damping: D_c (N s/m).
-        base_stiffness: Sigma_b, diagonal in the base frame (N m/rad).
-        base_damping: B_b (N m s/rad), world axes.
+        com_frequency: natural frequency w (rad/s) of the CoM impedance of (5) on the robot's mass m:
+            K_c = m w^2 (N/m), the same on each world axis.
+        com_damping_ratio: its damping ratio zeta: D_c = 2 zeta m w (N s/m).
+        base_frequency: the base orientation's, on I, the mean principal moment of the robot's composite inertia
+            about its CoM at the standing pose (`RobotModel.standing_inertia`): Sigma_b = I w_b^2 (N m/rad).
+        base_damping_ratio: B_b = 2 zeta_b I w_b (N m s/rad). The four defaults are Talos's tuned 1500 N/m,
+            300 N s/m, 400 N m/rad and 40 N m s/rad so expressed (G1 then gets 554 N/m, 111 N s/m, 89 N m/rad).
         joint_stiffness_per_effort: K_f,i = this x effort limit_i (1/rad).
         joint_damping_per_effort: D_f,i = this x effort limit_i (s/rad).
         joint_max_frequency: the largest natural frequency (rad/s) of a joint's impedance on its own
@@ -244,12 +255,6 @@ class WbcConfig:
             alone is unstable under 8 ms of delay, as D tau / I = 2.9 > pi/2). Talos's free joints (waist,
             arms: 8-20 rad/s, zeta 0.15-0.37) are below both, so its gains are as before.
         torque_limit_fraction: tau_bar as a fraction of the URDF effort limits; the paper uses 75 %.
-        release_time: default duration (s) of a contact's release ramp.
-        qp: weights of the wrench QP.
-        cmp_limit: None: the desired CoM wrench goes to the QP as it is (the paper). Else, while the feet are the
-            only contacts, it is first limited to what they can do (`upright.control.cmp`: the CoP saturated
-            at the soles' usable range, the moment kept unless the DCM needs the force), beyond the paper.
-            `PassivityWbc.set_cmp_limit` changes it during a run.
         free_joint_torque_rows: True: the QP bounds the torque of every joint by (22), as the paper. False:
             only of the joints on an active contact's chain (legs on the ground, arms pushing); a free joint
             (waist, an arm that has let go, head) at its bound is clipped after (7) and lags its own
@@ -258,30 +263,38 @@ class WbcConfig:
             the upper body's share of the CoM acceleration); on Talos, rising from the wall, ``torso_2``
             (holding the trunk and the outstretched arms) sits at its bound for 0.3 s and the QP cut up to
             300 N of vertical and 250 N of horizontal force to keep it there: the robot sank and fell.
+        qp: weights and regularization of the wrench QP (the scenario's ``[wbc.qp]``).
     """
 
-    com_stiffness: tuple[float, float, float] = (1500.0, 1500.0, 1500.0)
-    com_damping: tuple[float, float, float] = (300.0, 300.0, 300.0)
-    base_stiffness: tuple[float, float, float] = (400.0, 400.0, 400.0)
-    base_damping: tuple[float, float, float] = (40.0, 40.0, 40.0)
+    com_frequency: float = math.sqrt(_COM_K / TUNED_MASS)
+    com_damping_ratio: float = _COM_D / (2.0 * math.sqrt(_COM_K * TUNED_MASS))
+    base_frequency: float = math.sqrt(_BASE_K / TUNED_INERTIA)
+    base_damping_ratio: float = _BASE_D / (2.0 * math.sqrt(_BASE_K * TUNED_INERTIA))
     joint_stiffness_per_effort: float = 4.0
     joint_damping_per_effort: float = 0.15
     joint_max_frequency: float = 30.0
     joint_max_damping_ratio: float = 1.0
     torque_limit_fraction: float = 0.75
-    release_time: float = 0.2
-    qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
-    cmp_limit: CmpLimitConfig | None = None
     free_joint_torque_rows: bool = True
+    qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
 
     def __post_init__(self) -> None:
-        gains = (*self.com_stiffness, *self.com_damping, *self.base_stiffness, *self.base_damping)
-        if min(gains) < 0.0 or self.joint_stiffness_per_effort < 0.0 or self.joint_damping_per_effort < 0.0:
-            raise WbcError("WBC gains must be >= 0")
-        if not (self.joint_max_frequency > 0.0 and self.joint_max_damping_ratio > 0.0):
-            raise WbcError("joint_max_frequency and joint_max_damping_ratio must be > 0 (inf: no bound)")
+        """Checks each field; the message names it as the scenario's key (``wbc.<field>``)."""
+        for name in ("com_frequency", "com_damping_ratio", "base_frequency", "base_damping_ratio",
+                     "joint_stiffness_per_effort", "joint_damping_per_effort"):  # fmt: skip
+            if not getattr(self, name) >= 0.0:
+                raise WbcError(f"wbc.{name} must be >= 0, got {getattr(self, name):g}")
+        for name in ("joint_max_frequency", "joint_max_damping_ratio"):
+            if not getattr(self, name) > 0.0:
+                raise WbcError(f"wbc.{name} must be > 0 (inf: no bound), got {getattr(self, name):g}")
         if not (0.0 < self.torque_limit_fraction <= 1.0):
-            raise WbcError("torque_limit_fraction must be in (0, 1]")
+            raise WbcError(f"wbc.torque_limit_fraction must be in (0, 1], got {self.torque_limit_fraction:g}")
+
+    def impedance(self, mass: float, inertia: float) -> tuple[float, float, float, float]:
+        """(K_c N/m, D_c N s/m, Sigma_b N m/rad, B_b N m s/rad) of (5) for a robot of ``mass`` (kg) and mean
+        composite inertia ``inertia`` (kg m^2)."""
+        w, z, wb, zb = self.com_frequency, self.com_damping_ratio, self.base_frequency, self.base_damping_ratio
+        return mass * w * w, 2.0 * z * mass * w, inertia * wb * wb, 2.0 * zb * inertia * wb
 
 
 def joint_impedance(config: WbcConfig, effort: np.ndarray, inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -390,7 +403,7 @@ class WbcResult:
         torque_ratio: |tau| / URDF effort limit per joint (computed on first use).
         desired_wrench: w_d = w_c^ff - w_g - w_c^imp (N, N m about the CoM, world); the QP was given
             ``qp.desired``, which differs from it where ``cmp_limit`` acted.
-        cmp_limit: what the limit of `WbcConfig.cmp_limit` did, None when it was not applied this tick.
+        cmp_limit: what the CMP limit (`PassivityWbc.set_cmp_limit`) did, None when it was not applied this tick.
         impedance_wrench: w_c^imp of (5).
         qp: the wrench QP's solution (status, contact wrenches, realized CoM wrench Ad^T w, timing).
         active_contacts: contacts in the QP this tick.
@@ -436,10 +449,17 @@ class WbcResult:
 class PassivityWbc:
     """The whole-body controller of the module docstring."""
 
-    def __init__(self, robot: RobotModel, config: WbcConfig | None = None) -> None:
+    def __init__(
+        self, robot: RobotModel, config: WbcConfig | None = None, *, cmp_limit: CmpLimitConfig | None = None
+    ) -> None:
+        """``cmp_limit``: None, the desired CoM wrench goes to the QP as it is (the paper); else, while the feet
+        are the only contacts, it is first limited to what they can do (`upright.control.cmp`: the CoP saturated
+        at the soles' usable range, the moment kept unless the DCM needs the force), beyond the paper;
+        `set_cmp_limit` changes it during a run."""
         self.robot = robot
         self.config = config or WbcConfig()
         c = self.config
+        self.impedance = c.impedance(robot.mass, robot.standing_inertia)  # K_c, D_c, Sigma_b, B_b of (5)
         self.kf, self.df = joint_impedance(c, robot.effort_limit, robot.joint_inertia)
         self.tau_limit = c.torque_limit_fraction * robot.effort_limit  # also the caches that derive from it
         self.qp = WrenchDistribution(c.qp)
@@ -451,7 +471,7 @@ class PassivityWbc:
         self._zero_nv = np.zeros(robot.nv)
         self._lifting: set[str] = set()  # contacts being released that have left (3)
         self._sole_names = {sole.name for sole in robot.spec.soles}
-        self._cmp_limit = self.config.cmp_limit
+        self._cmp_limit = cmp_limit
         self._zero3 = np.zeros(3)
 
     @property
@@ -463,9 +483,8 @@ class PassivityWbc:
     def tau_limit(self, limit: np.ndarray) -> None:
         self._tau_limit = np.asarray(limit, dtype=float)
         self._neg_limit = -self._tau_limit
-        c = self.config
-        gains = (c.com_stiffness, c.com_damping, c.base_stiffness, c.base_damping, self.kf, self.df)
-        self._gains = (*(np.array(g, dtype=float) for g in gains), 0.5 * self._tau_limit)
+        axes = (np.full(3, gain) for gain in self.impedance)  # the same on each axis
+        self._gains = (*axes, np.array(self.kf, dtype=float), np.array(self.df, dtype=float), 0.5 * self._tau_limit)
         # the contact sets' bounds derive from it
         self._split_cache: dict[tuple[str, ...], JointSplit] = {}
         self._sets: dict[tuple[tuple[str, ...], frozenset[str]], _ContactSet] = {}
@@ -514,9 +533,9 @@ class PassivityWbc:
         self._lifting.discard(contact.name)
         self._current = None
 
-    def release(self, name: str, t: float, duration: float | None = None, *, lift: bool = False) -> None:
-        """Start releasing contact ``name`` at time ``t`` over ``duration`` (default: config.release_time);
-        with ``lift`` the contact leaves (3) at once (its body is to move away while its force ramps down)."""
+    def release(self, name: str, t: float, duration: float, *, lift: bool = False) -> None:
+        """Start releasing contact ``name`` at time ``t`` over ``duration`` (s); with ``lift`` the contact
+        leaves (3) at once (its body is to move away while its force ramps down)."""
         if name not in self.contacts:
             raise WbcError(f"contact {name!r} is not active")
         contact = self.contacts[name]
@@ -524,7 +543,7 @@ class PassivityWbc:
         if self._last is not None and name in self._last.qp.wrenches:
             names, rotations = self._rotations
             normal = contact.normal_force(self._last.qp.wrenches[name], rotations[names.index(name)])
-        contact.release(t, self.config.release_time if duration is None else duration, normal)
+        contact.release(t, duration, normal)
         if lift:
             self._lifting.add(name)
         self._current = None

@@ -67,7 +67,7 @@ def _wbc(robot: RobotModel, s: Scenario, scene: Scene, q0: np.ndarray) -> Passiv
         contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat, surfaces)
     else:
         contacts += hand_contacts(robot, WALL_NORMAL, hands)
-    wbc = PassivityWbc(robot, s.wbc.wbc_config(robot.mass, robot.standing_inertia))
+    wbc = PassivityWbc(robot, s.wbc)
     for contact in contacts:
         wbc.add_contact(contact)
     return wbc

@@ -118,64 +118,6 @@ class ContactSection:
     seat_min_normal_force: float = 10.0
 
 
-# The gains of `WbcConfig` tuned on Talos (90.272 kg; mean principal moment of its composite inertia about the
-# CoM at the standing pose 11.162 kg m^2), from which the robot-independent defaults of `WbcSection` follow.
-_TUNED_MASS, _TUNED_INERTIA = 90.272192, 11.162418160462716
-_TUNED = WbcConfig()
-
-
-def _frequency(stiffness: float, inertia: float) -> float:
-    return math.sqrt(stiffness / inertia)
-
-
-def _damping_ratio(damping: float, stiffness: float, inertia: float) -> float:
-    return damping / (2.0 * math.sqrt(stiffness * inertia))
-
-
-@dataclass(frozen=True)
-class WbcSection:
-    """The whole-body controller (see `upright.control.wbc.WbcConfig`), in quantities that do not depend on the
-    robot's size, so that one scenario serves a 35 kg and a 90 kg humanoid alike. The CoM impedance of (5) is
-    a spring-damper of natural frequency ``com_frequency`` (rad/s) and damping ratio ``com_damping_ratio`` on
-    the robot's mass m: K_c = m w^2, D_c = 2 zeta m w. The base orientation's is the same on I, the mean
-    principal moment of the robot's composite inertia about its CoM at the standing pose: Sigma_b = I w_b^2,
-    B_b = 2 zeta_b I w_b. The defaults are Talos's tuned gains (1500 N/m, 300 N s/m, 400 N m/rad, 40 N m s/rad)
-    so expressed. The free joints' impedance scales with each joint's effort limit
-    (``joint_stiffness_per_effort``, 1/rad; ``joint_damping_per_effort``, s/rad), bounded on each joint's own
-    inertia by a natural frequency ``joint_max_frequency`` (rad/s) and a damping ratio ``joint_max_damping_ratio``
-    (a very large value, e.g. 1e9, lifts a bound; see `WbcConfig`); ``torque_limit_fraction`` is
-    tau-bar of (22) as a fraction of the URDF effort limits (the paper: 0.75). ``free_joint_torque_rows``: the
-    wrench QP bounds every joint's torque by (22), as the paper; false bounds only the joints on an active
-    contact's chain and clips the free ones (waist, arms that have let go, head) after (7), beyond the paper."""
-
-    com_frequency: float = _frequency(_TUNED.com_stiffness[0], _TUNED_MASS)
-    com_damping_ratio: float = _damping_ratio(_TUNED.com_damping[0], _TUNED.com_stiffness[0], _TUNED_MASS)
-    base_frequency: float = _frequency(_TUNED.base_stiffness[0], _TUNED_INERTIA)
-    base_damping_ratio: float = _damping_ratio(_TUNED.base_damping[0], _TUNED.base_stiffness[0], _TUNED_INERTIA)
-    joint_stiffness_per_effort: float = _TUNED.joint_stiffness_per_effort
-    joint_damping_per_effort: float = _TUNED.joint_damping_per_effort
-    joint_max_frequency: float = _TUNED.joint_max_frequency
-    joint_max_damping_ratio: float = _TUNED.joint_max_damping_ratio
-    torque_limit_fraction: float = _TUNED.torque_limit_fraction
-    free_joint_torque_rows: bool = _TUNED.free_joint_torque_rows
-
-    def wbc_config(self, mass: float, inertia: float) -> WbcConfig:
-        """The WBC's gains for a robot of ``mass`` (kg) and mean composite inertia ``inertia`` (kg m^2)."""
-        w, z, wb, zb = self.com_frequency, self.com_damping_ratio, self.base_frequency, self.base_damping_ratio
-        return WbcConfig(
-            com_stiffness=(mass * w * w,) * 3,
-            com_damping=(2.0 * z * mass * w,) * 3,
-            base_stiffness=(inertia * wb * wb,) * 3,
-            base_damping=(2.0 * zb * inertia * wb,) * 3,
-            joint_stiffness_per_effort=self.joint_stiffness_per_effort,
-            joint_damping_per_effort=self.joint_damping_per_effort,
-            joint_max_frequency=self.joint_max_frequency,
-            joint_max_damping_ratio=self.joint_max_damping_ratio,
-            torque_limit_fraction=self.torque_limit_fraction,
-            free_joint_torque_rows=self.free_joint_torque_rows,
-        )
-
-
 @dataclass(frozen=True)
 class DisturbanceSection:
     """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
@@ -216,7 +158,7 @@ class Scenario:
     initial: InitialSection = field(default_factory=InitialSection)
     contact: ContactSection = field(default_factory=ContactSection)
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
-    wbc: WbcSection = field(default_factory=WbcSection)
+    wbc: WbcConfig = field(default_factory=WbcConfig)
     cam: CamConfig = field(default_factory=CamConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
@@ -231,6 +173,7 @@ class Scenario:
             )
         r, sc, i, c, st, d, se = (self.robot, self.scene, self.initial, self.contact, self.strategy, self.disturbance,
                                   self.sensors)  # fmt: skip
+        q = self.wbc.qp
         # (key, value, low, high, low open, high open): physical ranges, beyond which a run means nothing
         ranges: list[tuple[str, float, float, float, bool, bool]] = [
             ("robot.sim_mass_scale", r.sim_mass_scale, 0.5, 2.0, False, False),
@@ -291,6 +234,11 @@ class Scenario:
             ("wbc.joint_max_frequency", self.wbc.joint_max_frequency, 0.0, math.inf, True, False),
             ("wbc.joint_max_damping_ratio", self.wbc.joint_max_damping_ratio, 0.0, math.inf, True, False),
             ("wbc.torque_limit_fraction", self.wbc.torque_limit_fraction, 0.0, 1.0, True, False),
+            *((f"wbc.qp.force_weight[{k}]", w, 0.0, 1e6, False, False) for k, w in enumerate(q.force_weight)),
+            *((f"wbc.qp.moment_weight[{k}]", w, 0.0, 1e6, False, False) for k, w in enumerate(q.moment_weight)),
+            ("wbc.qp.regularization", q.regularization, 0.0, 1e3, True, False),
+            ("wbc.qp.slack_weight", q.slack_weight, 0.0, 1e12, True, False),
+            ("wbc.qp.iteration_limit", q.iteration_limit, 1, 1_000_000, False, False),
             ("disturbance.push_duration", d.push_duration, 0.0, 10.0, False, False),
             ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
             *((f"disturbance.push_force[{k}]", f, -MAX_PUSH_FORCE, MAX_PUSH_FORCE, False, False)
@@ -368,7 +316,12 @@ def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
             known = ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in names))
             raise ScenarioError(f"unknown key {dotted!r} (known: {known})")
         kwargs[key] = _convert(value, hints[key], dotted)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ScenarioError:
+        raise
+    except UprightError as exc:  # a stage's configuration checks its own fields, its message naming the key
+        raise ScenarioError(str(exc)) from None
 
 
 def json_sha256(data: Any) -> str:
