@@ -8,7 +8,6 @@ import pytest
 
 from upright.control.balance import foot_contacts
 from upright.control.cam import CamConfig, CamOptimizer, CamReference, CamReferenceConfig
-from upright.control.contacts import ContactConfig
 from upright.control.wbc import PassivityWbc
 from upright.model import RobotModel
 
@@ -49,7 +48,7 @@ def standing(talos: RobotModel):
     v = rng.normal(0.0, 0.2, talos.nv)
     terms = talos.update(q, v)
     wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, ContactConfig(0.8)):
+    for c in foot_contacts(talos, 0.8):
         wbc.add_contact(c)
     active = ("left_foot", "right_foot")
     return q, terms, wbc.free_joints(active), list(active)

@@ -113,7 +113,9 @@ def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
     bad.write_text("[scene\nkind = 1")
     one_line_error(upright("run", str(bad)), "not valid TOML")
     one_line_error(
-        upright("run", "wall", "--set", "contact.hand_max_normal_force=5", "--set", "contact.hand_min_normal_force=1"),
+        upright(
+            "run", "wall", "--set", "contact.hands.max_normal_force=5", "--set", "contact.hands.min_normal_force=1"
+        ),
         "cannot be held at rest: it exceeds the hand normal-force limit of 5 N",
     )
 

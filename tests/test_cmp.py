@@ -8,7 +8,7 @@ import pytest
 
 from upright.control.balance import foot_contacts
 from upright.control.cmp import CmpLimitConfig, CmpLimitError, limit_com_wrench, support_range
-from upright.control.contacts import ContactConfig
+from upright.control.contacts import SurfaceContactConfig
 from upright.control.wrench_qp import WrenchDistribution
 from upright.model import RobotModel
 
@@ -117,7 +117,7 @@ def test_the_qp_reproduces_the_limited_wrench_but_not_the_desired_one(talos: Rob
     limited one is, to the regularization's precision, with every contact row holding."""
     q = talos.standing_configuration()
     terms = talos.update(q, np.zeros(talos.nv))
-    contacts = foot_contacts(talos, ContactConfig(friction=0.8, cop_margin=0.01))
+    contacts = foot_contacts(talos, 0.8, SurfaceContactConfig(cop_margin=0.01))
     kin = [terms.contacts[c.name] for c in contacts]
     corners = []
     for c, k in zip(contacts, kin, strict=True):

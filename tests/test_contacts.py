@@ -6,11 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from upright.control.contacts import ContactConfig, ContactError, PointContact, SurfaceContact
+from upright.control.contacts import ContactConfig, ContactError, PointContact, SurfaceContact, SurfaceContactConfig
 from upright.robots.spec import SoleSpec
 
 SOLE = SoleSpec("foot", "link", (0.0, 0.0, 0.0), x_range=(-0.1, 0.12), y_range=(-0.06, 0.07))
-CFG = ContactConfig(friction=0.8, min_normal_force=10.0, max_normal_force=2000.0, torsion_coefficient=0.02)
+MU = 0.8
+CFG = SurfaceContactConfig(min_normal_force=10.0, max_normal_force=2000.0, torsion_coefficient=0.02)
 
 
 def _wrench_of_force(force: np.ndarray, point: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -21,7 +22,7 @@ def _wrench_of_force(force: np.ndarray, point: np.ndarray, rotation: np.ndarray)
 
 @pytest.mark.parametrize("yaw", [0.0, 0.7])
 def test_surface_rows_accept_exactly_the_admissible_wrenches(yaw: float) -> None:
-    contact = SurfaceContact("foot", SOLE, CFG)
+    contact = SurfaceContact("foot", SOLE, MU, CFG)
     rot = pin.rpy.rpyToMatrix(0.0, 0.0, yaw)
     a, b = contact.rows(rot, 0.0)
     mu = 0.8 / np.sqrt(2)
@@ -42,7 +43,7 @@ def test_surface_rows_accept_exactly_the_admissible_wrenches(yaw: float) -> None
 
 def test_point_rows_and_release_ramp() -> None:
     normal = np.array([-1.0, 0.0, 0.0])
-    contact = PointContact("hand", normal, ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=50.0))
+    contact = PointContact("hand", normal, 0.6, ContactConfig(min_normal_force=5.0, max_normal_force=50.0))
     a, b = contact.rows(np.eye(3), 0.0)
     mu = 0.6 / np.sqrt(2)
     assert np.all(a @ np.array([-40.0, 0.9 * mu * 40, -0.9 * mu * 40]) <= b + 1e-9)
@@ -58,11 +59,11 @@ def test_point_rows_and_release_ramp() -> None:
 
 def test_bad_limits_are_refused() -> None:
     with pytest.raises(ContactError, match="min"):
-        ContactConfig(friction=0.5, min_normal_force=60.0, max_normal_force=50.0)
+        ContactConfig(min_normal_force=60.0, max_normal_force=50.0)
     with pytest.raises(ContactError, match="friction"):
-        ContactConfig(friction=0.0)
+        PointContact("hand", np.array([0.0, 0.0, 1.0]), 0.0)
     with pytest.raises(ContactError, match="normal"):
-        PointContact("hand", np.zeros(3), CFG)
+        PointContact("hand", np.zeros(3), MU, CFG)
 
 
 @pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
@@ -80,7 +81,7 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos, 
     from upright.sim.scene import FloorScene
 
     mu, mass = 0.6, 5.0
-    contact = PointContact("hand", np.array([0.0, 0.0, 1.0]), ContactConfig(friction=mu))
+    contact = PointContact("hand", np.array([0.0, 0.0, 1.0]), mu)
     t1, t2 = contact.constraint_matrix(np.eye(3))[[2, 4]] + (mu / np.sqrt(2.0)) * contact.normal
     weight = mass * GRAVITY
     tangential = 0.95 * (mu / np.sqrt(2.0)) * weight * (t1 + t2)  # what the floor must push back with

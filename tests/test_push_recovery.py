@@ -13,7 +13,7 @@ import pytest
 
 from upright.control.balance import BalanceController, foot_contacts
 from upright.control.cmp import CmpLimitConfig
-from upright.control.contacts import ContactConfig
+from upright.control.contacts import SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.model import RobotModel
 from upright.run import simulate
@@ -40,7 +40,7 @@ def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotMo
     q0 = talos.standing_configuration()
     sim.reset(q0)
     wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, ContactConfig(friction=0.8, cop_margin=0.01)):
+    for c in foot_contacts(talos, 0.8, SurfaceContactConfig(cop_margin=0.01)):
         wbc.add_contact(c)
     wbc.set_cmp_limit(CmpLimitConfig())
     com0 = talos.com(q0)
@@ -65,7 +65,7 @@ def _wall_shoved(standing_balance: bool) -> list[str]:
         "run.duration=4.6",
     ]
     if not standing_balance:  # the paper's wrench QP as printed
-        overrides += ["strategy.cmp_limit=off", "contact.standing_cop_margin=-1", "wbc.free_joint_torque_rows=true"]
+        overrides += ["strategy.cmp_limit=off", "strategy.standing_cop_margin=-1", "wbc.free_joint_torque_rows=true"]
     return overrides
 
 

@@ -40,9 +40,10 @@ def _leaf_keys() -> set[str]:
 
 
 def _keys_read(name: str, *sets: str) -> set[str]:
-    """The keys read by building and running a scenario for 1 s: through its push, switch and settling (wall
-    0.74 s, chair 0.80 s; a section is the configuration of its stage, whose fields are read when it acts)."""
-    scenario = load_scenario(name, ["run.duration=1.0", *sets])
+    """The keys read by building and running a scenario for 1.5 s: through its push, switch and the strategy's
+    standing phase (wall from 1.18 s; a section is the configuration of its stage, whose fields are read when
+    it acts)."""
+    scenario = load_scenario(name, ["run.duration=1.5", *sets])
     seen: set[str] = set()
     for f in dataclasses.fields(Scenario):
         value = getattr(scenario, f.name)

@@ -208,7 +208,7 @@ def test_sweep_command_line_errors_are_one_line(tmp_path: Path) -> None:
 
 # -- trials ------------------------------------------------------------------------------------------------------
 def test_a_start_that_cannot_be_held_is_refused_not_failed() -> None:
-    trial = Trial(0, 0, 1, ("contact.hand_max_normal_force=1", "contact.hand_min_normal_force=0", *SHORT))
+    trial = Trial(0, 0, 1, ("contact.hands.max_normal_force=1", "contact.hands.min_normal_force=0", *SHORT))
     row = run_trial("wall", read_scenario("wall"), trial)
     assert row["status"] == "refused" and row["success"] is False and row["category"] is None
     assert "hand normal-force limit of 1 N" in row["failure_reason"]

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from upright.control.balance import BalanceController, foot_contacts, hand_contacts, quintic, seat_contacts
-from upright.control.contacts import ContactConfig
+from upright.control.contacts import ContactConfig, SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel
 from upright.posture import chair_sit_posture, wall_lean_posture
@@ -19,8 +19,8 @@ from upright.sim.simulator import Push, Simulator
 
 pytestmark = pytest.mark.slow
 
-FEET = ContactConfig(friction=0.8, min_normal_force=10.0)
-HANDS = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
+FEET = SurfaceContactConfig(min_normal_force=10.0)
+HANDS = ContactConfig(min_normal_force=5.0, max_normal_force=1000.0)
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
 
 
@@ -42,7 +42,7 @@ def _standing(talos: RobotModel, reference, pushes=()):
     q0 = talos.standing_configuration()
     sim.reset(q0)
     wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, FEET):
+    for c in foot_contacts(talos, 0.8, FEET):
         wbc.add_contact(c)
     return sim, BalanceController(wbc, reference(talos.com(q0), q0))
 
@@ -108,7 +108,7 @@ def _lean(talos: RobotModel, com_x: float, wall: float = 0.7, height: float = 1.
     sim = Simulator(talos, WallScene(WallConfig(distance=wall)))
     sim.reset(q0)
     wbc = PassivityWbc(talos)
-    for c in foot_contacts(talos, FEET) + hand_contacts(talos, WALL_NORMAL, HANDS):
+    for c in foot_contacts(talos, 0.8, FEET) + hand_contacts(talos, WALL_NORMAL, 0.6, HANDS):
         wbc.add_contact(c)
     reference = WbcReference.hold(talos.com(q0), pin.Quaternion(q0[3:7]).matrix(), q0[7:])
     return sim, wbc, reference, q0
@@ -182,7 +182,7 @@ def test_a_free_base_gives_the_trunk_pitch_that_moves_a_seated_com(talos_sitting
     robot = talos_sitting
     q = chair_sit_posture(robot, seat_height=0.34, com_x=-0.18).q
     wbc = PassivityWbc(robot)
-    for contact in foot_contacts(robot, ContactConfig(0.8)) + seat_contacts(robot, ContactConfig(0.6)):
+    for contact in foot_contacts(robot, 0.8) + seat_contacts(robot, 0.6):
         wbc.add_contact(contact)
     terms = robot.update(q, np.zeros(robot.nv))
     kin = [terms.contacts[name] for name in wbc.contacts]
@@ -221,7 +221,7 @@ def test_a_straight_knee_gives_a_bounded_commanded_motion(talos: RobotModel, kne
         pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
     q = talos.grounded_configuration(pose)
     wbc = PassivityWbc(talos)
-    for contact in foot_contacts(talos, FEET):
+    for contact in foot_contacts(talos, 0.8, FEET):
         wbc.add_contact(contact)
     terms = talos.update(q, np.zeros(talos.nv))
     kin = [terms.contacts[name] for name in wbc.contacts]
@@ -262,7 +262,7 @@ def test_a_free_joint_at_its_bound_is_clipped_instead_of_cutting_the_ground_forc
     results = {}
     for rows in (True, False):
         wbc = PassivityWbc(talos, WbcConfig(free_joint_torque_rows=rows))
-        for c in foot_contacts(talos, FEET):
+        for c in foot_contacts(talos, 0.8, FEET):
             wbc.add_contact(c)
         results[rows] = wbc.command(terms, reference, 0.0)
     bound = 0.75 * talos.effort_limit[torso]

@@ -7,20 +7,20 @@ import pinocchio as pin
 import pytest
 
 from upright.control.balance import foot_contacts, hand_contacts
-from upright.control.contacts import ContactConfig
+from upright.control.contacts import ContactConfig, SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference, rotational_spring, solve_sym3
 from upright.control.wrench_qp import QpStatus, WrenchDistribution
 from upright.model import RobotModel
 from upright.posture import wall_lean_posture
 
-FEET = ContactConfig(friction=0.8)
-HANDS = ContactConfig(friction=0.6, min_normal_force=5.0, max_normal_force=1000.0)
+FEET = SurfaceContactConfig()
+HANDS = ContactConfig(min_normal_force=5.0, max_normal_force=1000.0)
 
 
 def _lean_problem(robot: RobotModel):
     """The two-hand wall lean (CoM 0.18 m ahead): its contacts, their kinematics and the stacked J'."""
     q = wall_lean_posture(robot, wall_distance=0.7, hand_height=1.1, hand_spacing=0.6, com_x=0.18).q
-    contacts = foot_contacts(robot, FEET) + hand_contacts(robot, np.array([-1.0, 0, 0]), HANDS)
+    contacts = foot_contacts(robot, 0.8, FEET) + hand_contacts(robot, np.array([-1.0, 0, 0]), 0.6, HANDS)
     terms = robot.update(q, np.zeros(robot.nv))
     kin = [terms.contacts[c.name] for c in contacts]
     return contacts, kin, np.vstack([k.joint_jacobian for k in kin])
@@ -82,7 +82,7 @@ def _standing_wbc(robot: RobotModel):
     """A WBC on both feet, the standing configuration at rest, and a reference that holds it."""
     q = robot.standing_configuration()
     wbc = PassivityWbc(robot)
-    for c in foot_contacts(robot, FEET):
+    for c in foot_contacts(robot, 0.8, FEET):
         wbc.add_contact(c)
     terms = robot.update(q, np.zeros(robot.nv))
     return wbc, q, terms, WbcReference.hold(terms.com, np.eye(3), q[7:])
@@ -236,6 +236,6 @@ def test_a_released_contact_leaves_the_qp_and_can_come_back(talos: RobotModel) -
     after = wbc.command(terms, reference, 0.1)
     assert after.active_contacts == ("right_foot",)
     assert set(leg) <= set(after.free_joints)  # the swing leg is under joint impedance
-    wbc.add_contact(foot_contacts(talos, FEET)[0])
+    wbc.add_contact(foot_contacts(talos, 0.8, FEET)[0])
     again = wbc.command(terms, reference, 0.2)
     assert set(again.active_contacts) == {"left_foot", "right_foot"} and again.qp.status is QpStatus.OPTIMAL

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.control.balance import BalanceController, foot_contacts
-from upright.control.contacts import ContactConfig
+from upright.control.contacts import SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel, tilt_from_vertical
 from upright.run import simulate
@@ -131,7 +131,7 @@ def check_stands(robot: RobotModel, duration: float = 5.0) -> Check:
     q0 = robot.standing_configuration()
     sim.reset(q0)
     wbc = PassivityWbc(robot, WbcConfig())  # the [wbc] defaults, scaled to the robot
-    for contact in foot_contacts(robot, ContactConfig(friction=0.8, cop_margin=foot_cop_margin(robot))):
+    for contact in foot_contacts(robot, 0.8, SurfaceContactConfig(cop_margin=foot_cop_margin(robot))):
         wbc.add_contact(contact)
     terms = robot.update(q0, np.zeros(robot.nv))
     reference = WbcReference.hold(terms.com, terms.base_rotation, q0[7:])
@@ -169,7 +169,7 @@ def lean_overrides(robot: RobotModel, offset: float) -> list[str]:
         f"initial.hand_height={1.25 * scale:.3f}",
         f"initial.hand_spacing={0.6 * scale:.3f}",
         f"initial.com_x={robot.spec.soles[0].x_cor + offset:.3f}",
-        f"contact.foot_cop_margin={foot_cop_margin(robot):.3f}",
+        f"contact.feet.cop_margin={foot_cop_margin(robot):.3f}",
     ]
 
 

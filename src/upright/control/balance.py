@@ -8,28 +8,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upright.control.contacts import Contact, ContactConfig, PointContact, SurfaceContact
+from upright.control.contacts import Contact, ContactConfig, PointContact, SurfaceContact, SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference, WbcResult
 from upright.model import ModelTerms, RobotModel
 from upright.robots.spec import SoleSpec
 
 
-def foot_contacts(robot: RobotModel, config: ContactConfig) -> list[Contact]:
-    """Both soles as surface contacts."""
-    return [SurfaceContact(sole.name, sole, config) for sole in robot.spec.soles]
+def foot_contacts(robot: RobotModel, friction: float, config: SurfaceContactConfig | None = None) -> list[Contact]:
+    """Both soles as surface contacts on a floor of Coulomb friction ``friction``."""
+    return [SurfaceContact(sole.name, sole, friction, config) for sole in robot.spec.soles]
 
 
-def hand_contacts(robot: RobotModel, normal: np.ndarray, config: ContactConfig) -> list[Contact]:
+def hand_contacts(
+    robot: RobotModel, normal: np.ndarray, friction: float, config: ContactConfig | None = None
+) -> list[Contact]:
     """Both hands as point contacts on a surface with outward normal ``normal`` (world frame)."""
-    return [PointContact(hand.name, normal, config) for hand in robot.spec.hands]
+    return [PointContact(hand.name, normal, friction, config) for hand in robot.spec.hands]
 
 
 def seat_contacts(
-    robot: RobotModel, config: ContactConfig, surfaces: Sequence[SoleSpec] | None = None
+    robot: RobotModel,
+    friction: float,
+    config: SurfaceContactConfig | None = None,
+    surfaces: Sequence[SoleSpec] | None = None,
 ) -> list[Contact]:
     """The robot's seat surfaces (`RobotSpec.seat`, e.g. the backs of the thighs) as surface contacts; or
     ``surfaces``, the same frames with their rectangles cut to where they lie on the seat."""
-    return [SurfaceContact(seat.name, seat, config) for seat in (robot.spec.seat if surfaces is None else surfaces)]
+    seats = robot.spec.seat if surfaces is None else surfaces
+    return [SurfaceContact(seat.name, seat, friction, config) for seat in seats]
 
 
 @dataclass(frozen=True)

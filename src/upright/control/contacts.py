@@ -22,7 +22,7 @@ drop it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,34 +37,55 @@ class ContactError(UprightError):
 
 @dataclass(frozen=True)
 class ContactConfig:
-    """Limits of one contact.
+    """What the controller allows of a contact's normal force. A contact's friction is the surface's (the
+    scene's coefficient, the same in the simulator), given to its constructor.
 
     Attributes:
-        friction: Coulomb friction coefficient mu of the surface (the pyramid uses mu / sqrt(2)).
         min_normal_force: smallest normal force (N) while the contact is held.
         max_normal_force: largest normal force (N); the paper uses 1000 N for hands in simulation, 50 N on
             hardware.
-        torsion_coefficient: mu_t (m), the largest |torsional moment| per newton of normal force (surfaces only).
-        cop_margin: the centre of pressure is kept this far (m) inside the sole's edges (surfaces only). With the
-            CoP planned on the very edge, any tracking error tips the foot onto it.
     """
 
-    friction: float
     min_normal_force: float = 10.0
     max_normal_force: float = 1e4
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.min_normal_force <= self.max_normal_force):
+            raise ContactError(
+                f"contact normal force limits must satisfy 0 <= min ({self.min_normal_force:g} N) "
+                f"<= max ({self.max_normal_force:g} N)"
+            )
+
+
+@dataclass(frozen=True)
+class SurfaceContactConfig(ContactConfig):
+    """A surface contact's limits: the normal force's, and
+
+    Attributes:
+        torsion_coefficient: mu_t (m), the largest |torsional moment| per newton of normal force.
+        cop_margin: the centre of pressure is kept this far (m) inside the sole's edges. With the CoP planned on
+            the very edge, any tracking error tips the foot onto it.
+    """
+
     torsion_coefficient: float = 0.02
     cop_margin: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.friction <= 0.0:
-            raise ContactError(f"contact friction must be positive, got {self.friction}")
-        if not (0.0 <= self.min_normal_force <= self.max_normal_force):
-            raise ContactError(
-                f"contact normal force limits must satisfy 0 <= min ({self.min_normal_force}) "
-                f"<= max ({self.max_normal_force})"
-            )
+        super().__post_init__()
         if self.torsion_coefficient < 0.0 or self.cop_margin < 0.0:
             raise ContactError("contact torsion_coefficient and cop_margin must be >= 0")
+
+
+@dataclass(frozen=True)
+class ContactsConfig:
+    """The limits of each kind of contact (the scenario's ``[contact]``): the feet's soles, the hands, the
+    seat surfaces. The defaults are Talos's: the feet's CoP 3 cm inside the soles (with 0 Talos rocks onto its
+    toes, tilting its feet by 40 degrees, while it pushes itself off the wall), the hands between 5 N and the
+    paper's 1000 N."""
+
+    feet: SurfaceContactConfig = field(default_factory=lambda: SurfaceContactConfig(cop_margin=0.03))
+    hands: ContactConfig = field(default_factory=lambda: ContactConfig(min_normal_force=5.0, max_normal_force=1000.0))
+    seat: SurfaceContactConfig = field(default_factory=SurfaceContactConfig)
 
 
 def _tangents(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,8 +102,12 @@ class Contact:
     size: int = 0  # wrench dimension
     turns_with_frame: bool = True  # False: `constraint_matrix` ignores the frame's rotation (fixed world rows)
 
-    def __init__(self, name: str, config: ContactConfig) -> None:
+    def __init__(self, name: str, friction: float, config: ContactConfig) -> None:
+        """``friction``: Coulomb's coefficient mu of the surface (the pyramid uses mu / sqrt(2))."""
+        if not friction > 0.0:
+            raise ContactError(f"contact {name!r}: friction must be positive, got {friction}")
         self.name = name
+        self.friction = friction
         self.config = config
         self._release_start: float | None = None
         self._release_time = 0.0
@@ -143,8 +168,11 @@ class SurfaceContact(Contact):
 
     size = 6
 
-    def __init__(self, name: str, sole: SoleSpec, config: ContactConfig) -> None:
-        super().__init__(name, config)
+    config: SurfaceContactConfig
+
+    def __init__(self, name: str, sole: SoleSpec, friction: float, config: SurfaceContactConfig | None = None) -> None:
+        super().__init__(name, friction, config or SurfaceContactConfig())
+        config = self.config
         self.sole = sole
         self.cop_margin = config.cop_margin
         self._local = self._rows(config.cop_margin)
@@ -158,7 +186,7 @@ class SurfaceContact(Contact):
         """Rows on the local wrench (fx, fy, fz, mx, my, mz), sole frame, with CoP margin ``m``; bounds come per
         tick."""
         config, sole, name = self.config, self.sole, self.name
-        mu = config.friction / math.sqrt(2.0)
+        mu = self.friction / math.sqrt(2.0)
         if m < 0.0:
             raise ContactError(f"contact {name!r}: cop_margin must be >= 0, got {m}")
         (x0, x1), (y0, y1) = (sole.x_range[0] + m, sole.x_range[1] - m), (sole.y_range[0] + m, sole.y_range[1] - m)
@@ -217,14 +245,14 @@ class PointContact(Contact):
     size = 3
     turns_with_frame = False
 
-    def __init__(self, name: str, normal: np.ndarray, config: ContactConfig) -> None:
-        super().__init__(name, config)
+    def __init__(self, name: str, normal: np.ndarray, friction: float, config: ContactConfig | None = None) -> None:
+        super().__init__(name, friction, config or ContactConfig())
         n = np.asarray(normal, dtype=float)
         if n.shape != (3,) or not np.isfinite(n).all() or np.linalg.norm(n) < 1e-9:
             raise ContactError(f"contact {name!r}: normal must be a non-zero 3-vector")
         self.normal = n / np.linalg.norm(n)
         t1, t2 = _tangents(self.normal)
-        mu = config.friction / math.sqrt(2.0)
+        mu = friction / math.sqrt(2.0)
         self._world = np.array(
             [
                 -self.normal,

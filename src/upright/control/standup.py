@@ -123,6 +123,10 @@ class StandUpConfig:
             settled; ``"off"`` gives the QP the desired wrench as it is, as printed.
         cmp_max_offset: how far beyond the CoP (m) that limit may move the CMP when the moment gives way.
         cmp_dcm_gain: kappa, the DCM convergence that limit protects.
+        standing_cop_margin: the feet's CoP margin (m) from the moment the robot has settled, in place of the
+            contacts' own (the standing robot's feet stay flat with the CoP nearer their edges than the push
+            needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper;
+            negative: the contacts' own margin throughout.
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
     """
@@ -146,6 +150,7 @@ class StandUpConfig:
     cmp_limit: str = "off"
     cmp_max_offset: float = CmpLimitConfig.max_offset
     cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
+    standing_cop_margin: float = -1.0
     use_cam: bool = True
 
     def __post_init__(self) -> None:
@@ -223,17 +228,13 @@ class StandUp:
         *,
         observer: ObserverConfig | None = None,
         cam: CamConfig | None = None,
-        standing_cop_margin: float | None = None,
     ) -> None:
         """``observer``: the gains of (23)-(24); ``cam``: the motion optimizer (8)-(10) and the gains of the CAM
-        reference (21); ``standing_cop_margin``: None, or the feet's CoP margin (m) from the moment
-        the robot has settled (the standing robot's feet stay flat with the CoP nearer their edges than the
-        push needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper."""
+        reference (21)."""
         self.robot = robot
         self.wbc = wbc
         self.config = config or StandUpConfig()
         self.cam_config = cam or CamConfig()
-        self.standing_cop_margin = standing_cop_margin
         self.dt = dt
         self.q0 = np.array(q0, dtype=float)
         self.x0 = robot.com(self.q0)
@@ -507,8 +508,8 @@ class StandUp:
     def _stand_on_feet(self) -> None:
         """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin; the CoM wrench
         limited to what they can do, unless that began at the switch)."""
-        margin = self.standing_cop_margin
-        if margin is not None:
+        margin = self.config.standing_cop_margin
+        if margin >= 0.0:
             for sole in self.robot.spec.soles:
                 contact = self.wbc.contacts[sole.name]
                 assert isinstance(contact, SurfaceContact)

@@ -8,7 +8,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
-from upright.control.contacts import ContactConfig
 from upright.control.standup import StandUp
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.control.wrench_qp import QpStatus
@@ -41,32 +40,17 @@ class Built:
     notes: tuple[str, ...] = ()
 
 
-def contact_configs(s: Scenario) -> tuple[ContactConfig, ContactConfig, ContactConfig]:
-    """The limits of the feet, the hands and the seat surfaces."""
-    feet = ContactConfig(
-        friction=s.scene.floor_friction,
-        min_normal_force=s.contact.foot_min_normal_force,
-        cop_margin=s.contact.foot_cop_margin,
-    )
-    hands = ContactConfig(
-        friction=s.scene.hand_friction,
-        min_normal_force=s.contact.hand_min_normal_force,
-        max_normal_force=s.contact.hand_max_normal_force,
-    )
-    seat = ContactConfig(friction=s.scene.seat_friction, min_normal_force=s.contact.seat_min_normal_force)
-    return feet, hands, seat
-
-
 def _wbc(robot: RobotModel, s: Scenario, scene: Scene, q0: np.ndarray) -> PassivityWbc:
     """A WBC with the scenario's initial contacts in the posture ``q0``: both feet and both hands, on the wall
     or on the armrests; on a chair also the seat surfaces (the backs of the thighs), as far as they lie on it."""
-    feet, hands, seat = contact_configs(s)
-    contacts = foot_contacts(robot, feet)
+    c, sc = s.contact, s.scene  # the limits are the controller's, the frictions the surfaces'
+    contacts = foot_contacts(robot, sc.floor_friction, c.feet)
     if isinstance(scene, ChairScene):
         surfaces = seat_surfaces_on_the_chair(robot, q0, s, scene.chair)
-        contacts += hand_contacts(robot, ARMREST_NORMAL, hands) + seat_contacts(robot, seat, surfaces)
+        contacts += hand_contacts(robot, ARMREST_NORMAL, sc.hand_friction, c.hands)
+        contacts += seat_contacts(robot, sc.seat_friction, c.seat, surfaces)
     else:
-        contacts += hand_contacts(robot, WALL_NORMAL, hands)
+        contacts += hand_contacts(robot, WALL_NORMAL, sc.hand_friction, c.hands)
     wbc = PassivityWbc(robot, s.wbc)
     for contact in contacts:
         wbc.add_contact(contact)
@@ -81,7 +65,6 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) ->
         s.strategy,
         observer=s.observer,
         cam=s.cam,
-        standing_cop_margin=None if s.contact.standing_cop_margin < 0.0 else s.contact.standing_cop_margin,
     )
 
 
@@ -105,8 +88,8 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, sce
         if h.name in result.qp.wrenches
     }
     causes = []  # every limit that the best distribution sits on: the hands' first, often the one a user set
-    if normals and max(normals.values()) >= s.contact.hand_max_normal_force - 1e-6:
-        causes.append(f"the hand normal-force limit of {s.contact.hand_max_normal_force:g} N")
+    if normals and max(normals.values()) >= s.contact.hands.max_normal_force - 1e-6:
+        causes.append(f"the hand normal-force limit of {s.contact.hands.max_normal_force:g} N")
     if at_limit:
         causes.append(
             f"the torque limit ({100 * s.wbc.torque_limit_fraction:g} % of the URDF effort) of {', '.join(at_limit)}"

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from upright.control.cam import CamConfig
+from upright.control.contacts import ContactConfig, ContactsConfig, SurfaceContactConfig
 from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
@@ -103,22 +104,6 @@ class InitialSection:
 
 
 @dataclass(frozen=True)
-class ContactSection:
-    """Contact limits of the controller's QP: normal forces (N); ``foot_cop_margin`` (m) keeps the planned
-    centre of pressure that far inside the soles (with 0, Talos rocks onto its toes, tilting its feet by 40
-    degrees, while it pushes itself off the wall). ``standing_cop_margin`` (m) replaces it once the robot has
-    settled on its feet alone (phase standing), where the feet stay flat with the CoP nearer the edges; a
-    negative value keeps ``foot_cop_margin``."""
-
-    hand_max_normal_force: float = 1000.0
-    hand_min_normal_force: float = 5.0
-    foot_min_normal_force: float = 10.0
-    foot_cop_margin: float = 0.03
-    standing_cop_margin: float = -1.0
-    seat_min_normal_force: float = 10.0
-
-
-@dataclass(frozen=True)
 class DisturbanceSection:
     """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
 
@@ -156,7 +141,7 @@ class Scenario:
     robot: RobotSection = field(default_factory=RobotSection)
     scene: SceneSection = field(default_factory=SceneSection)
     initial: InitialSection = field(default_factory=InitialSection)
-    contact: ContactSection = field(default_factory=ContactSection)
+    contact: ContactsConfig = field(default_factory=ContactsConfig)
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
     wbc: WbcConfig = field(default_factory=WbcConfig)
     cam: CamConfig = field(default_factory=CamConfig)
@@ -193,12 +178,8 @@ class Scenario:
             ("initial.hand_spacing", i.hand_spacing, 0.0, 1.5, True, False),
             ("initial.hand_x", i.hand_x, -1.0, 1.0, False, False),
             ("initial.hand_x_search", i.hand_x_search, 0.0, 0.5, False, False),
-            ("contact.hand_max_normal_force", c.hand_max_normal_force, 0.0, 10000.0, True, False),
-            ("contact.hand_min_normal_force", c.hand_min_normal_force, 0.0, c.hand_max_normal_force, False, False),
-            ("contact.foot_min_normal_force", c.foot_min_normal_force, 0.0, 1000.0, False, False),
-            ("contact.foot_cop_margin", c.foot_cop_margin, 0.0, 0.06, False, True),
-            ("contact.standing_cop_margin", c.standing_cop_margin, -1.0, 0.06, False, True),
-            ("contact.seat_min_normal_force", c.seat_min_normal_force, 0.0, 1000.0, False, False),
+            *(range_ for kind in ("feet", "hands", "seat") for range_ in _contact_ranges(kind, getattr(c, kind))),
+            ("strategy.standing_cop_margin", st.standing_cop_margin, -1.0, 0.06, False, True),
             ("strategy.push_start", st.push_start, 0.0, 10.0, False, False),
             ("strategy.push_acceleration", st.push_acceleration, 0.0, 20.0, True, False),
             ("strategy.push_smoothing", st.push_smoothing, 0.0, 1.0, True, False),
@@ -268,6 +249,21 @@ class Scenario:
                 raise ScenarioError(
                     f"{self.name}: figures.{f.name} must be up to 8 lowercase letters and digits (a file name part)"
                 )
+
+
+def _contact_ranges(kind: str, c: ContactConfig) -> list[tuple[str, float, float, float, bool, bool]]:
+    """The physical ranges of one kind of contact's limits (`Scenario`'s range rows)."""
+    key = f"contact.{kind}"
+    rows = [
+        (f"{key}.max_normal_force", c.max_normal_force, 0.0, 10000.0, True, False),
+        (f"{key}.min_normal_force", c.min_normal_force, 0.0, min(c.max_normal_force, 1000.0), False, False),
+    ]
+    if isinstance(c, SurfaceContactConfig):
+        rows += [
+            (f"{key}.torsion_coefficient", c.torsion_coefficient, 0.0, 0.2, False, False),
+            (f"{key}.cop_margin", c.cop_margin, 0.0, 0.06, False, True),
+        ]
+    return rows
 
 
 def _type_name(tp: Any) -> str:
