@@ -59,3 +59,17 @@ def test_every_key_is_read_by_a_wall_or_a_chair_run() -> None:
     read = _keys_read("wall", *pushed) | _keys_read("chair")
     figures = {k for k in _leaf_keys() if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)
     assert _leaf_keys() - figures - read == set()
+
+
+def test_a_renamed_key_names_its_new_name_and_old_records_still_load() -> None:
+    import pytest
+
+    from upright.scenarios.config import ScenarioError, renamed, scenario_from_dict
+
+    with pytest.raises(ScenarioError, match="'contact.hand_max_normal_force' is now 'contact.hands.max_normal_force'"):
+        load_scenario("wall", ["contact.hand_max_normal_force=50"])
+    old = {"contact": {"foot_cop_margin": 0.02, "hand_max_normal_force": 50.0, "standing_cop_margin": 0.01}}
+    scenario = scenario_from_dict(renamed(old))  # a metrics.json written before the rename
+    assert scenario.contact.feet.cop_margin == 0.02 and scenario.contact.hands.max_normal_force == 50.0
+    assert scenario.strategy.standing_cop_margin == 0.01
+    assert old["contact"]["foot_cop_margin"] == 0.02  # the record itself is left as it was

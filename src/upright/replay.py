@@ -95,12 +95,12 @@ class Replay:
         from upright.model import RobotModel
         from upright.robots import get_robot_spec
         from upright.scenarios.build import scene_of
-        from upright.scenarios.config import scenario_from_dict
+        from upright.scenarios.config import renamed, scenario_from_dict
         from upright.sim.scene import ChairScene
         from upright.sim.simulator import Simulator
 
         self.run = run
-        scenario = scenario_from_dict(run.scenario)
+        scenario = scenario_from_dict(renamed(run.scenario))  # a run recorded before a key's rename too
         environment = scene_of(scenario)
         chair = isinstance(environment, ChairScene)
         robot = RobotModel(get_robot_spec(scenario.robot.name), with_geometry=True, with_seat=chair)

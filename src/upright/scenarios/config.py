@@ -7,6 +7,7 @@ TOML (``--set 'disturbance.push_force=[-100, 0, 0]'``).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -266,6 +267,39 @@ def _contact_ranges(kind: str, c: ContactConfig) -> list[tuple[str, float, float
     return rows
 
 
+# Keys renamed on 2026-12-18 ([contact] became each contact kind's configuration): an old key in a file or a
+# --set names its new one, and a recorded run's scenario (metrics.json) is read with them renamed (`renamed`).
+RENAMED_KEYS = {
+    "contact.foot_cop_margin": "contact.feet.cop_margin",
+    "contact.foot_min_normal_force": "contact.feet.min_normal_force",
+    "contact.hand_max_normal_force": "contact.hands.max_normal_force",
+    "contact.hand_min_normal_force": "contact.hands.min_normal_force",
+    "contact.seat_min_normal_force": "contact.seat.min_normal_force",
+    "contact.standing_cop_margin": "strategy.standing_cop_margin",
+}
+
+
+def renamed(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a scenario's parsed data with the keys of `RENAMED_KEYS` moved to their new names."""
+    out = copy.deepcopy(data)
+    for old, new in RENAMED_KEYS.items():
+        section, key = old.split(".")
+        if key in out.get(section, {}):
+            value = out[section].pop(key)
+            *path, leaf = new.split(".")
+            node = out
+            for part in path:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+    return out
+
+
+def _unknown(dotted: str, known: str = "") -> ScenarioError:
+    if dotted in RENAMED_KEYS:
+        return ScenarioError(f"key {dotted!r} is now {RENAMED_KEYS[dotted]!r}")
+    return ScenarioError(f"unknown key {dotted!r}" + (f" (known: {known})" if known else ""))
+
+
 def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
@@ -309,8 +343,7 @@ def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
     for key, value in data.items():
         dotted = f"{prefix}.{key}" if prefix else key
         if key not in names:
-            known = ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in names))
-            raise ScenarioError(f"unknown key {dotted!r} (known: {known})")
+            raise _unknown(dotted, ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in names)))
         kwargs[key] = _convert(value, hints[key], dotted)
     try:
         return cls(**kwargs)
@@ -387,10 +420,10 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         for part in path[:-1]:
             hints = typing.get_type_hints(node) if dataclasses.is_dataclass(node) else {}
             if part not in hints or not dataclasses.is_dataclass(hints[part]):
-                raise ScenarioError(f"unknown key {'.'.join(path)!r}")
+                raise _unknown(".".join(path))
             node = hints[part]
         if not dataclasses.is_dataclass(node) or path[-1] not in typing.get_type_hints(node):
-            raise ScenarioError(f"unknown key {'.'.join(path)!r}")
+            raise _unknown(".".join(path))
         target = out
         for part in path[:-1]:
             target = target.setdefault(part, {})
