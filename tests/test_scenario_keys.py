@@ -73,3 +73,16 @@ def test_a_renamed_key_names_its_new_name_and_old_records_still_load() -> None:
     assert scenario.contact.feet.cop_margin == 0.02 and scenario.contact.hands.max_normal_force == 50.0
     assert scenario.strategy.standing_cop_margin == 0.01
     assert old["contact"]["foot_cop_margin"] == 0.02  # the record itself is left as it was
+
+
+def test_overrides_leave_the_loaded_file_as_it_was() -> None:
+    """A sweep applies each cell's overrides to one loaded file: a nested key set for one cell must not stay
+    set for the next."""
+    from upright.scenarios import read_scenario
+    from upright.scenarios.config import scenario_with
+
+    data = read_scenario("wall")
+    first = scenario_with(data, ["contact.hands.max_normal_force=30", "wbc.qp.regularization=0.01"])
+    second = scenario_with(data, [])
+    assert first.contact.hands.max_normal_force == 30.0 and first.wbc.qp.regularization == 0.01
+    assert second.contact.hands.max_normal_force == 1000.0 and second.wbc.qp.regularization == 1e-4

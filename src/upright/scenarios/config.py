@@ -412,8 +412,9 @@ def key_value(scenario: Scenario, dotted: str) -> Any:
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """A copy of ``data`` with each ``KEY=VALUE`` applied (the key must exist in `Scenario`)."""
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    """A copy of ``data`` with each ``KEY=VALUE`` applied (the key must exist in `Scenario`); ``data`` itself,
+    nested tables too (``[contact.feet]``), is left as it was: a sweep applies every cell's overrides to one."""
+    out = copy.deepcopy(data)
     for text in overrides:
         path, value = parse_override(text)
         node: Any = Scenario
@@ -423,7 +424,8 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
                 raise _unknown(".".join(path))
             node = hints[part]
         if not dataclasses.is_dataclass(node) or path[-1] not in typing.get_type_hints(node):
-            raise _unknown(".".join(path))
+            known = ", ".join(sorted(f"{'.'.join(path[:-1])}.{n}" for n in typing.get_type_hints(node)))
+            raise _unknown(".".join(path), known if dataclasses.is_dataclass(node) and path[:-1] else "")
         target = out
         for part in path[:-1]:
             target = target.setdefault(part, {})
