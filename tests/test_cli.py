@@ -126,6 +126,9 @@ def test_list_shows_every_scenario_with_a_line() -> None:
     lines = result.stdout.strip().splitlines()
     assert any(line.startswith("wall ") and "IV-B1" in line for line in lines)
     assert any(line.startswith("chair ") and "IV-B2" in line for line in lines)
+    name_end = [len(line.split()[0]) for line in lines]
+    columns = {len(line) - len(line[end:].lstrip()) for line, end in zip(lines, name_end, strict=True)}
+    assert len(columns) == 1 and min(columns) > max(name_end)  # the descriptions in one column
 
 
 def test_a_directory_named_like_a_scenario_does_not_shadow_it(tmp_path: Path) -> None:

@@ -164,8 +164,10 @@ def _parser() -> argparse.ArgumentParser:
 def _cmd_list() -> int:
     from upright.scenarios import describe, scenario_names
 
-    for name in scenario_names():
-        print(f"{name:10s} {describe(name)}")
+    names = scenario_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:{width}s}  {describe(name)}")
     return 0
 
 
