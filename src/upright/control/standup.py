@@ -258,7 +258,9 @@ class StandUp:
         self.detach_cause: dict[str, str] = {}
         self.ticks: list[StandUpTick] = []
         self._base_rotation0 = pin.Quaternion(self.q0[3:7]).matrix()
-        self._standing = robot.standing_configuration()[7:]
+        standing = robot.standing_configuration()
+        self._standing = standing[7:]
+        upright = pin.Quaternion(standing[3:7]).matrix()  # the base as it stands
         self._joint_indices = np.arange(robot.n_joints)
         self.max_height = robot.standing_com_height + self.config.max_height_gain
         self.min_height = robot.standing_com_height - self.config.min_height_drop
@@ -296,7 +298,6 @@ class StandUp:
         self._adopted: set[str] = set()
         self._last_optimized: WbcReference | None = None
         self._arm_masks: dict[bytes, np.ndarray] = {}  # adjusted arm joints -> which of the optimizer's arms
-        upright = pin.Quaternion(robot.standing_configuration()[3:7]).matrix()  # the base as it stands
         self._base_log = pin.log3(self._base_rotation0.T @ upright)  # the base's rotation to upright, base frame
         self._base_log_world = self._base_rotation0 @ self._base_log
 

@@ -42,10 +42,6 @@ class FileAxes:
     rotation: np.ndarray
     unit: float
 
-    @property
-    def is_identity(self) -> bool:
-        return self.unit == 1.0 and bool(np.array_equal(self.rotation, np.eye(3)))
-
 
 IDENTITY = FileAxes(np.eye(3), 1.0)
 

@@ -121,6 +121,11 @@ def _set_pose(element: ET.Element, placement: pin.SE3) -> None:
     element.set("quat", _fmt(_quat_wxyz(placement.rotation)))
 
 
+def _is_mesh(obj: pin.GeometryObject) -> bool:
+    """A triangle mesh Pinocchio loaded from a file (a coal BVH model), not a primitive shape."""
+    return type(obj.geometry).__name__.startswith("BVHModel")
+
+
 _AXES = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 
 
@@ -373,7 +378,7 @@ class MjcfBuilder:
         return self._mesh_names[key]
 
     def _write_visual(self, obj: pin.GeometryObject) -> None:
-        if not type(obj.geometry).__name__.startswith("BVHModel"):  # a mesh, not a primitive shape
+        if not _is_mesh(obj):
             return
         geom = ET.SubElement(
             self._bodies[obj.parentJoint],
@@ -412,7 +417,7 @@ class MjcfBuilder:
         shape = obj.geometry
         kind = type(shape).__name__
         parent = self._bodies[obj.parentJoint]
-        if kind.startswith("BVHModel"):
+        if _is_mesh(obj):
             link = self.robot.model.frames[obj.parentFrame].name
             fitted = "capsule" if link in self.robot.spec.collision_capsule_links else "box"
             geom = self._robot_geom(parent, f"col_{obj.name}", type=fitted, mesh=self._mesh(obj))
