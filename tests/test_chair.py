@@ -139,7 +139,7 @@ def test_a_thigh_beyond_the_seat_s_front_edge_rests_on_the_seat_behind_it() -> N
     range for it) is cut where it crosses the edge, so the part it keeps lies on the seat, up to the edge; the
     spec's rectangle is left as it is."""
     built = build(load_scenario("chair", ["scene.seat_front=-0.2", "initial.hand_x_search=0"]))
-    robot, front = built.robot, built.sim.scene.chair.seat_front
+    robot, front = built.robot, built.sim.scene.seat_front
     for spec in robot.spec.seat:
         cut = built.controller.wbc.contacts[spec.name].sole
         assert cut.x_range != spec.x_range and cut.y_range == spec.y_range

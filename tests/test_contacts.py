@@ -77,7 +77,7 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos, 
     import mujoco
 
     from upright.physics import GRAVITY
-    from upright.sim.mjcf import PhysicsConfig, build_mjcf
+    from upright.sim.mjcf import build_mjcf
     from upright.sim.scene import FloorScene
 
     mu, mass = 0.6, 5.0
@@ -88,8 +88,7 @@ def test_a_force_inside_the_qp_s_friction_pyramid_holds_in_the_simulator(talos, 
     wrench = tangential + weight * contact.normal
     a, b = contact.rows(np.eye(3), 0.0)
     assert np.all(a[2:] @ wrench <= b[2:])  # inside every friction row
-    physics = PhysicsConfig() if cone == "elliptic" else PhysicsConfig(friction_cone=cone)
-    project = ET.fromstring(build_mjcf(talos, FloorScene(), physics))
+    project = ET.fromstring(build_mjcf(talos, FloorScene(friction_cone=cone)))
     option, default = ET.tostring(project.find("option")).decode(), ET.tostring(project.find("default")).decode()
     xml = f"""<mujoco>{option}{default}<worldbody>
       <geom type="plane" size="1 1 0.1" friction="{mu} 0.005 0.0001" priority="1"/>

@@ -13,7 +13,7 @@ from upright.metrics import RELEASE_GRACE
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build, scene_of
 from upright.scenarios.run import record
-from upright.sim.scene import WallScene
+from upright.sim.scene import ChairScene, WallScene
 
 
 def _export(tmp_path: Path, name: str, *overrides: str) -> mujoco.MjModel:
@@ -47,7 +47,7 @@ def test_the_export_is_the_scenarios_scene_at_its_starting_posture(
     if isinstance(scene, WallScene):
         assert _corner(model, model.geom("wall"), (-1, 0, 0))[0] == pytest.approx(scenario.scene.wall_distance)
     else:
-        chair = scene.chair
+        chair = scene
         corner = _corner(model, model.geom("seat"), (1, 0, 1))
         assert corner[0] == pytest.approx(chair.seat_front) and corner[2] == pytest.approx(scenario.scene.seat_height)
         assert _corner(model, model.geom("armrest_left"), (0, 0, 1))[2] == pytest.approx(chair.armrest_height)
@@ -69,7 +69,7 @@ def test_replaying_a_nominal_run_in_the_export_touches_only_what_it_should(tmp_p
     sim, controller, robot = built.sim, built.controller, built.robot
     feet = {sim.body_of_contact(s.name) for s in robot.spec.soles}
     supports = {sim.body_of_contact(h.name): controller.release_time(h.name) for h in robot.spec.hands}
-    for seat in robot.spec.seat if built.scenario.scene.kind == "chair" else ():
+    for seat in robot.spec.seat if isinstance(built.scenario.scene, ChairScene) else ():
         supports[sim.body_of_contact(seat.name)] = supports[sim.base_body] = controller.release_time(seat.name)
     robot_bodies = set(range(model.body(sim.base_body).id, model.nbody))
     touched_hands = set()

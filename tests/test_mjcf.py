@@ -12,7 +12,7 @@ import pytest
 from upright.errors import SceneError, SimulationError
 from upright.model import RobotModel
 from upright.sim.mjcf import ENV_CONAFFINITY, ENV_CONTYPE, SOLE_THICKNESS, PhysicsConfig, build_mjcf
-from upright.sim.scene import ChairConfig, ChairScene, FloorScene, WallConfig, WallScene, default_scene
+from upright.sim.scene import ChairScene, FloorScene, WallScene, default_scene
 
 
 @pytest.mark.parametrize("kind", ["floor", "wall", "chair"])
@@ -85,13 +85,13 @@ def test_robot_does_not_collide_with_itself(robot: RobotModel) -> None:
 
 
 def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
-    wall = WallScene(WallConfig(distance=0.65), hand_friction=0.45)
+    wall = WallScene(wall_distance=0.65, hand_friction=0.45)
     m = mujoco.MjModel.from_xml_string(build_mjcf(talos, wall))
     g = m.geom("wall")
     assert g.pos[0] - g.size[0] == pytest.approx(0.65)
     assert g.friction[0] == pytest.approx(0.45)
     assert m.geom_contype[g.id] == ENV_CONTYPE and m.geom_conaffinity[g.id] == ENV_CONAFFINITY
-    chair = ChairScene(ChairConfig(seat_height=0.5, seat_front=-0.2, armrests=False))
+    chair = ChairScene(seat_height=0.5, seat_front=-0.2, armrests=False)
     m = mujoco.MjModel.from_xml_string(build_mjcf(talos, chair))
     seat = m.geom("seat")
     assert seat.pos[2] + seat.size[2] == pytest.approx(0.5)
@@ -102,8 +102,8 @@ def test_scene_dimensions_come_from_the_config(talos: RobotModel) -> None:
 
 def test_a_tilted_seat_has_its_front_edge_where_asked_and_legs_up_to_it(talos: RobotModel) -> None:
     tilt = np.radians(20.0)
-    chair = ChairConfig(seat_height=0.4, seat_front=-0.15, seat_tilt=tilt, armrests=False)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, ChairScene(chair)))
+    chair = ChairScene(seat_height=0.4, seat_front=-0.15, seat_tilt=20.0, armrests=False)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(talos, chair))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     seat = m.geom("seat")
@@ -129,11 +129,11 @@ def test_physics_config_is_applied_and_checked(talos: RobotModel) -> None:
     assert float(np.sum(m.body_mass)) == pytest.approx(1.1 * talos.mass)
     with pytest.raises(SimulationError, match="timestep"):
         PhysicsConfig(timestep=0.002)
-    with pytest.raises(SceneError, match="scene.wall.distance"):
-        WallConfig(distance=-1.0)
+    with pytest.raises(SceneError, match=r"scene.wall_distance must be in \[0.2, 3\], got -1"):
+        WallScene(wall_distance=-1.0)
     with pytest.raises(SceneError, match="unknown scene"):
         default_scene("ramp")
-    with pytest.raises(SceneError, match="scene.seat_friction must be a positive number"):
+    with pytest.raises(SceneError, match=r"scene.seat_friction must be in \(0, 2\], got 0"):
         ChairScene(seat_friction=0.0)
 
 

@@ -11,6 +11,7 @@ from upright.scenarios import load_scenario
 from upright.scenarios.build import build
 from upright.scenarios.config import Scenario
 from upright.scenarios.run import record
+from upright.sim.scene import ChairScene, WallScene
 
 
 class _Reads:
@@ -18,6 +19,10 @@ class _Reads:
 
     def __init__(self, section: Any, prefix: str, seen: set[str]) -> None:
         self._section, self._prefix, self._seen = section, prefix, seen
+
+    @property  # type: ignore[misc]
+    def __class__(self) -> type:  # isinstance(recorder, WallScene) as for the section (a scene's type picks code)
+        return type(self._section)
 
     def __getattr__(self, name: str) -> Any:
         method = getattr(type(self._section), name, None)
@@ -29,14 +34,12 @@ class _Reads:
         return getattr(self._section, name)
 
 
-def _leaf_keys() -> set[str]:
+def _leaf_keys(*scenes: type) -> set[str]:
+    """Every key of the scenario's sections, the scene's of the types ``scenes`` (its ``kind`` aside)."""
     hints = typing.get_type_hints(Scenario)
-    return {
-        f"{section}.{f.name}"
-        for section, tp in hints.items()
-        if dataclasses.is_dataclass(tp)
-        for f in dataclasses.fields(tp)
-    }
+    sections = [(section, tp) for section, tp in hints.items() if dataclasses.is_dataclass(tp)]
+    sections += [("scene", tp) for tp in scenes]
+    return {f"{section}.{f.name}" for section, tp in sections for f in dataclasses.fields(tp) if f.init}
 
 
 def _keys_read(name: str, *sets: str) -> set[str]:
@@ -47,7 +50,7 @@ def _keys_read(name: str, *sets: str) -> set[str]:
     seen: set[str] = set()
     for f in dataclasses.fields(Scenario):
         value = getattr(scenario, f.name)
-        if dataclasses.is_dataclass(value):
+        if dataclasses.is_dataclass(value):  # the scene too: a `WallScene` or a `ChairScene`
             object.__setattr__(scenario, f.name, _Reads(value, f.name, seen))
     built = build(scenario)
     record(built)
@@ -57,8 +60,9 @@ def _keys_read(name: str, *sets: str) -> set[str]:
 def test_every_key_is_read_by_a_wall_or_a_chair_run() -> None:
     pushed = ("disturbance.push_duration=0.02", "disturbance.push_time=0.01")  # the push's force, read when it acts
     read = _keys_read("wall", *pushed) | _keys_read("chair")
-    figures = {k for k in _leaf_keys() if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)
-    assert _leaf_keys() - figures - read == set()
+    keys = _leaf_keys(WallScene, ChairScene)
+    figures = {k for k in keys if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)
+    assert keys - figures - read == set()
 
 
 def test_a_renamed_key_names_its_new_name_and_old_records_still_load() -> None:
@@ -86,3 +90,28 @@ def test_overrides_leave_the_loaded_file_as_it_was() -> None:
     second = scenario_with(data, [])
     assert first.contact.hands.max_normal_force == 30.0 and first.wbc.qp.regularization == 0.01
     assert second.contact.hands.max_normal_force == 1000.0 and second.wbc.qp.regularization == 1e-4
+
+
+def test_the_scene_is_a_type_whose_keys_are_its_own() -> None:
+    """``kind`` picks the scene's type; a key of another scene, or an ``initial`` key its scene does not read,
+    is refused naming the key; a record written when ``[scene]`` was one flat table still loads."""
+    import pytest
+
+    from upright.scenarios.config import ScenarioError, renamed, scenario_from_dict
+
+    assert isinstance(load_scenario("wall").scene, WallScene)
+    chair = load_scenario("chair", ["scene.armrest_spacing=0.7"]).scene
+    assert isinstance(chair, ChairScene) and chair.armrest_spacing == 0.7
+    with pytest.raises(ScenarioError, match=r"scene.seat_height is not a key of a wall scene \(its keys: scene.kind"):
+        load_scenario("wall", ["scene.seat_height=0.4"])
+    with pytest.raises(ScenarioError, match="scene.wall_distance is not a key of a chair scene"):
+        load_scenario("wall", ["scene.kind=chair"])  # the file's wall keys do not fit a chair
+    with pytest.raises(ScenarioError, match="scene.kind must be one of floor, wall, chair, got 'stairs'"):
+        load_scenario("wall", ["scene.kind=stairs"])
+    with pytest.raises(ScenarioError, match=r"initial.hand_spacing is read on a wall only.*scene.armrest_spacing"):
+        load_scenario("chair", ["initial.hand_spacing=0.7"])
+    with pytest.raises(ScenarioError, match="initial.hand_x is read on a chair only"):
+        load_scenario("wall", ["initial.hand_x=-0.1"])
+    flat = {"scene": {"kind": "chair", "wall_distance": 0.8, "seat_height": 0.4}, "initial": {"hand_spacing": 0.7}}
+    old = scenario_from_dict(renamed(flat)).scene
+    assert isinstance(old, ChairScene) and old.seat_height == 0.4 and old.armrest_spacing == 0.7

@@ -3,7 +3,9 @@ logs recorded earlier (every 20th tick) with the library versions they name. ``g
 pyramidal friction cone (`scene.friction_cone`), recorded by commit 0080001 (first recorded under MuJoCo 4.0.1
 by d5f9b09, before session 10's speed-ups, and matched them; under MuJoCo 4.1.0 the chair's run differs from
 4.0.1's by 5 mm in 1 s, so they were recorded again). ``golden_logs_elliptic.npz``: the elliptic cone the
-scenarios now ship with, recorded by the commit that made it the default; the code of both is the same."""
+scenarios now ship with, recorded by the commit that made it the default; the code of both is the same.
+Both recorded again under MuJoCo 4.2.0 by the commit that typed the scene (with its parent's code, which its own
+matches to the bit; against the 4.1.0 logs 4.2.0 moves q by 6.1e-10 rad, v by 1.3e-8, tau by 8.2e-6 N m)."""
 
 from __future__ import annotations
 

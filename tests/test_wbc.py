@@ -14,7 +14,7 @@ from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel
 from upright.posture import chair_sit_posture, wall_lean_posture
 from upright.run import RunLog, simulate
-from upright.sim.scene import FloorScene, WallConfig, WallScene
+from upright.sim.scene import FloorScene, WallScene
 from upright.sim.simulator import Push, Simulator
 
 pytestmark = pytest.mark.slow
@@ -105,7 +105,7 @@ def test_recovers_from_a_20_Ns_push(talos: RobotModel, direction: tuple[float, f
 def _lean(talos: RobotModel, com_x: float, wall: float = 0.7, height: float = 1.1):
     posture = wall_lean_posture(talos, wall_distance=wall, hand_height=height, hand_spacing=0.6, com_x=com_x)
     q0 = posture.q
-    sim = Simulator(talos, WallScene(WallConfig(distance=wall)))
+    sim = Simulator(talos, WallScene(wall_distance=wall))
     sim.reset(q0)
     wbc = PassivityWbc(talos)
     for c in foot_contacts(talos, 0.8, FEET) + hand_contacts(talos, WALL_NORMAL, 0.6, HANDS):

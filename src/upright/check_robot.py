@@ -176,14 +176,15 @@ def lean_overrides(robot: RobotModel, offset: float) -> list[str]:
 def check_wall_leans(robot: RobotModel) -> Check:
     from upright.scenarios import load_scenario
     from upright.scenarios.build import held_posture, scene_of
-    from upright.scenarios.config import InfeasibleStart
+    from upright.scenarios.config import InfeasibleStart, key_value
 
     rows, held = [], 0
     for offset in LEAN_OFFSETS:
         scenario = load_scenario("wall", lean_overrides(robot, offset))
-        start = f"CoM {scenario.initial.com_x:.3f} m, wall {scenario.scene.wall_distance:.3f} m"
+        scene = scene_of(scenario)
+        start = f"CoM {scenario.initial.com_x:.3f} m, wall {key_value(scenario, 'scene.wall_distance'):.3f} m"
         try:
-            held_posture(robot, scenario, scene_of(scenario))
+            held_posture(robot, scenario, scene)
         except InfeasibleStart as exc:
             rows.append(f"{start}: refused: {str(exc).removeprefix(scenario.name + ': ')}")
             continue

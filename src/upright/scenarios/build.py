@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -11,7 +10,6 @@ from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
 from upright.control.standup import StandUp
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.control.wrench_qp import QpStatus
-from upright.errors import SceneError
 from upright.metrics import MAX_TILT_FALL, tilt_degrees
 from upright.model import RobotModel
 from upright.physics import GRAVITY
@@ -20,7 +18,7 @@ from upright.robots import get_robot_spec
 from upright.robots.spec import SoleSpec
 from upright.scenarios.config import HAND_SEARCH_STEP, InfeasibleStart, Scenario, ScenarioError
 from upright.sim.mjcf import PhysicsConfig
-from upright.sim.scene import CHAIR_LEG, ChairConfig, ChairScene, Scene, WallConfig, WallScene
+from upright.sim.scene import ChairScene, WallScene
 from upright.sim.simulator import Push, Simulator
 
 WALL_NORMAL = np.array([-1.0, 0.0, 0.0])
@@ -40,24 +38,24 @@ class Built:
     notes: tuple[str, ...] = ()
 
 
-def _wbc(robot: RobotModel, s: Scenario, scene: Scene, q0: np.ndarray) -> PassivityWbc:
+def _wbc(robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, q0: np.ndarray) -> PassivityWbc:
     """A WBC with the scenario's initial contacts in the posture ``q0``: both feet and both hands, on the wall
     or on the armrests; on a chair also the seat surfaces (the backs of the thighs), as far as they lie on it."""
-    c, sc = s.contact, s.scene  # the limits are the controller's, the frictions the surfaces'
-    contacts = foot_contacts(robot, sc.floor_friction, c.feet)
+    c = s.contact  # the limits are the controller's, the frictions the surfaces'
+    contacts = foot_contacts(robot, scene.floor_friction, c.feet)
     if isinstance(scene, ChairScene):
-        surfaces = seat_surfaces_on_the_chair(robot, q0, s, scene.chair)
-        contacts += hand_contacts(robot, ARMREST_NORMAL, sc.hand_friction, c.hands)
-        contacts += seat_contacts(robot, sc.seat_friction, c.seat, surfaces)
+        surfaces = seat_surfaces_on_the_chair(robot, q0, s, scene)
+        contacts += hand_contacts(robot, ARMREST_NORMAL, scene.hand_friction, c.hands)
+        contacts += seat_contacts(robot, scene.seat_friction, c.seat, surfaces)
     else:
-        contacts += hand_contacts(robot, WALL_NORMAL, sc.hand_friction, c.hands)
+        contacts += hand_contacts(robot, WALL_NORMAL, scene.hand_friction, c.hands)
     wbc = PassivityWbc(robot, s.wbc)
     for contact in contacts:
         wbc.add_contact(contact)
     return wbc
 
 
-def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> StandUp:
+def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: WallScene | ChairScene) -> StandUp:
     return StandUp(
         robot,
         _wbc(robot, s, scene, q0),
@@ -68,7 +66,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) ->
     )
 
 
-def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: Scene) -> None:
+def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: WallScene | ChairScene) -> None:
     """Refuse an initial posture that the contacts and torque limits cannot hold at rest, naming the limit."""
     wbc = _wbc(robot, s, scene, q0)
     terms = robot.update(q0, np.zeros(robot.nv))
@@ -105,21 +103,21 @@ def _posture(robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, hand
     i = s.initial
     try:
         if isinstance(scene, ChairScene):
-            c = scene.chair
-            z = c.armrest_height + robot.spec.hands[0].radius
-            hands = (np.array([hand_x, 0.5 * i.hand_spacing, z]), np.array([hand_x, -0.5 * i.hand_spacing, z]))
+            z = scene.armrest_height + robot.spec.hands[0].radius
+            y = 0.5 * scene.armrest_spacing
+            hands = (np.array([hand_x, y, z]), np.array([hand_x, -y, z]))
             return chair_sit_posture(
                 robot,
-                seat_height=c.seat_height,
-                seat_tilt=c.seat_tilt,
-                seat_front=c.seat_front,
+                seat_height=scene.seat_height,
+                seat_tilt=scene.tilt,
+                seat_front=scene.seat_front,
                 com_x=i.com_x,
                 hand_positions=hands,
                 forearms_vertical=i.forearms_vertical,
             )
         return wall_lean_posture(
             robot,
-            wall_distance=scene.wall.distance,
+            wall_distance=scene.wall_distance,
             hand_height=i.hand_height,
             hand_spacing=i.hand_spacing,
             com_x=i.com_x,
@@ -139,10 +137,10 @@ def held_posture(
     tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
     and over the bars); the first refusal is raised when none holds."""
     i = s.initial
-    target = armrest_hand_x(s, scene.chair) if isinstance(scene, ChairScene) else i.hand_x
+    target = armrest_hand_x(s, scene) if isinstance(scene, ChairScene) else i.hand_x
     placements = [target]
     if isinstance(scene, ChairScene):
-        back, front = _hand_range(scene.chair)
+        back, front = _hand_range(scene)
         steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
         for k in range(1, steps + 1):
             placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP)
@@ -177,7 +175,7 @@ def held_posture(
 ARMREST_END = 0.02  # m: the hands' contact points stay this far from the armrests' ends
 
 
-def armrest_hand_x(s: Scenario, chair: ChairConfig) -> float:
+def armrest_hand_x(s: Scenario, chair: ChairScene) -> float:
     """Where along x the hands first go on the armrests (m, world): ``initial.hand_x``, or with
     ``initial.hand_x_from_com`` that far from ``initial.com_x`` and within the armrests (`ARMREST_END` from
     their ends)."""
@@ -188,7 +186,7 @@ def armrest_hand_x(s: Scenario, chair: ChairConfig) -> float:
     return min(max(i.com_x + i.hand_x, back), front)
 
 
-def _hand_range(chair: ChairConfig) -> tuple[float, float]:
+def _hand_range(chair: ChairScene) -> tuple[float, float]:
     """The x range (m) along the armrests where the hands may go: `ARMREST_END` inside their ends."""
     return chair.armrest_back + ARMREST_END, chair.armrest_front - ARMREST_END
 
@@ -197,7 +195,7 @@ MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
 
 
 def seat_surfaces_on_the_chair(
-    robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairConfig
+    robot: RobotModel, q0: np.ndarray, s: Scenario, chair: ChairScene
 ) -> tuple[SoleSpec, ...]:
     """The seat surfaces (`RobotSpec.seat`) of the sitting posture ``q0`` cut to the part that lies on the
     chair's seat: on a low seat the knees rise and a thigh reaches beyond the seat's front edge, where it
@@ -252,50 +250,36 @@ def check_start_is_upright_and_clear(sim: Simulator, q0: np.ndarray, s: Scenario
     extra = sorted(sim.touching_bodies() - allowed)
     if extra:
         raise InfeasibleStart(
-            f"{s.name}: in the posture that reaches these targets {', '.join(extra)} touch the {sim.scene.name} "
-            f"(only the feet and hands may); move the {sim.scene.name} or the CoM"
+            f"{s.name}: in the posture that reaches these targets {', '.join(extra)} touch the {sim.scene.kind} "
+            f"(only the feet and hands may); move the {sim.scene.kind} or the CoM"
         )
     depth, body = sim.deepest_penetration()
     if depth > MAX_START_PENETRATION:
         raise InfeasibleStart(
             f"{s.name}: in the posture that reaches these targets {body} starts {1000 * depth:.0f} mm inside the "
-            f"{sim.scene.name} (its collision shape; the contacts of the posture are the spec's seat, soles and hands)"
+            f"{sim.scene.kind} (its collision shape; the contacts of the posture are the spec's seat, soles and hands)"
         )
 
 
 def scene_of(s: Scenario) -> WallScene | ChairScene:
     """The simulated environment of a scenario (`ScenarioError` for a floor, where nothing is to stand up
-    from). On a chair the armrests run back from the seat's front edge, ``initial.hand_spacing`` apart, and
-    the hands must land on them."""
-    c = s.scene
-    try:
-        if c.kind == "wall":
-            wall = WallConfig(distance=c.wall_distance, height=c.wall_height)
-            return WallScene(wall, floor_friction=c.floor_friction, hand_friction=c.hand_friction)
-        if c.kind != "chair":
+    from). On a chair the hands must land on the armrests."""
+    scene = s.scene
+    if isinstance(scene, ChairScene):
+        back, front = scene.armrest_back, scene.armrest_front
+        if not scene.armrests:
+            raise ScenarioError(f"{s.name}: scene.armrests is false: the hands go on the chair's armrests")
+        if not s.initial.hand_x_from_com and not back < s.initial.hand_x < front:
             raise ScenarioError(
-                f"{s.name}: scene.kind {c.kind!r} has no standing-up run (the robot needs a wall or a chair)"
+                f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "
+                f"(x from {back:g} to {front:g} m)"
             )
-        chair = ChairConfig(
-            seat_height=c.seat_height,
-            seat_front=c.seat_front,
-            seat_tilt=math.radians(c.seat_tilt),
-            armrest_height=c.armrest_height,
-            armrest_spacing=s.initial.hand_spacing,
-            armrest_front=c.seat_front + CHAIR_LEG,
-        )
-        scene = ChairScene(
-            chair, floor_friction=c.floor_friction, hand_friction=c.hand_friction, seat_friction=c.seat_friction
-        )
-    except SceneError as exc:
-        raise ScenarioError(f"{s.name}: {exc}") from None
-    back, front = chair.armrest_back, chair.armrest_front
-    if not s.initial.hand_x_from_com and not back < s.initial.hand_x < front:
-        raise ScenarioError(
-            f"{s.name}: initial.hand_x = {s.initial.hand_x:g} m is not over the armrests "
-            f"(x from {back:g} to {front:g} m)"
-        )
-    return scene
+        return scene
+    if isinstance(scene, WallScene):
+        return scene
+    raise ScenarioError(
+        f"{s.name}: scene.kind {scene.kind!r} has no standing-up run (the robot needs a wall or a chair)"
+    )
 
 
 def build(s: Scenario) -> Built:
@@ -313,7 +297,6 @@ def build(s: Scenario) -> Built:
         link_mass_spread=s.robot.sim_link_mass_spread,
         link_com_spread=s.robot.sim_link_com_spread,
         perturbation_seed=s.run.seed,
-        friction_cone=s.scene.friction_cone,
     )
     sim = Simulator(robot, scene, physics=physics, sensors=s.sensors, pushes=pushes, seed=s.run.seed)
     sim.reset(posture.q)

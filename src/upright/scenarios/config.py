@@ -18,7 +18,7 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from upright.control.cam import CamConfig
 from upright.control.contacts import ContactConfig, ContactsConfig, SurfaceContactConfig
@@ -26,8 +26,8 @@ from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
-from upright.sim.mjcf import FRICTION_CONES
-from upright.sim.scene import SCENE_KINDS, ChairConfig, ChairScene, WallConfig
+from upright.ranges import out_of_range
+from upright.sim.scene import SCENES, ChairScene, Scene, WallScene
 from upright.sim.simulator import SensorConfig
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -60,40 +60,27 @@ class RobotSection:
 
 
 @dataclass(frozen=True)
-class SceneSection:
-    """Scene geometry (m) and friction. ``kind``: floor, wall or chair. The wall's face is the plane x =
-    ``wall_distance``. The chair's seat top is at ``seat_height`` at its front edge x = ``seat_front``, the seat
-    tilted forward by ``seat_tilt`` (degrees, front edge lower, like a sit-stand stool's); its
-    armrests' tops at ``armrest_height``, their centre lines ``initial.hand_spacing`` apart (under the hands).
-    ``friction_cone``: how the simulator bounds every contact's friction, ``elliptic`` (Coulomb's round cone,
-    which holds whatever the controller's friction pyramid allows) or ``pyramidal`` (MuJoCo's default diamond,
-    which a diagonal tangential force the controller allows slips out of; runs measured before 2026-12-17)."""
-
-    kind: str = "wall"
-    wall_distance: float = WallConfig.distance
-    wall_height: float = WallConfig.height
-    seat_height: float = ChairConfig.seat_height
-    seat_front: float = ChairConfig.seat_front
-    seat_tilt: float = 0.0
-    armrest_height: float = ChairConfig.armrest_height
-    floor_friction: float = ChairScene.floor_friction
-    hand_friction: float = ChairScene.hand_friction
-    seat_friction: float = ChairScene.seat_friction
-    friction_cone: str = "elliptic"
-
-
-@dataclass(frozen=True)
 class InitialSection:
-    """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre; the hands are
-    ``hand_spacing`` apart along y, on the wall at ``hand_height``, or on the chair's armrests at x =
-    ``hand_x`` (the height is then the armrests'), or with ``hand_x_from_com`` at ``hand_x`` from ``com_x``
-    (kept on the armrests, 2 cm from their ends): the hands beside the hips wherever the CoM starts, one
-    sitting posture for every start of a sweep of ``com_x``. On a chair, when no posture reaches or holds the
-    hands there, they are tried along the armrests up to ``hand_x_search`` (m) from it, in `HAND_SEARCH_STEP`
-    steps, nearest first (0: only there); the run says where they went. ``forearms_vertical``: on the
-    armrests, each forearm points straight down to its hand (Talos's: the push goes along it); false leaves
-    the forearms' direction to the posture (with vertical forearms G1's arms reached no armrest 0.40-0.50 m
-    high from a 0.28 m seat)."""
+    """Initial posture targets (m, world): ``com_x`` is signed, relative to the feet centre. On a wall the
+    hands are ``hand_spacing`` apart along y at ``hand_height``. On a chair they are on the armrests (the
+    scene's ``armrest_spacing`` apart, at the armrests' height) at x = ``hand_x``, or with ``hand_x_from_com``
+    at ``hand_x`` from ``com_x`` (kept on the armrests, 2 cm from their ends): the hands beside the hips
+    wherever the CoM starts, one sitting posture for every start of a sweep of ``com_x``; when no posture
+    reaches or holds the hands there, they are tried along the armrests up to ``hand_x_search`` (m) from it,
+    in `HAND_SEARCH_STEP` steps, nearest first (0: only there); the run says where they went.
+    ``forearms_vertical``: on the armrests, each forearm points straight down to its hand (Talos's: the push
+    goes along it); false leaves the forearms' direction to the posture (with vertical forearms G1's arms
+    reached no armrest 0.40-0.50 m high from a 0.28 m seat). `SCENE_KEYS` says which keys each scene reads:
+    a scenario that sets one its scene does not read is refused."""
+
+    SCENE_KEYS: ClassVar[dict[str, type[WallScene] | type[ChairScene]]] = {
+        "hand_height": WallScene,
+        "hand_spacing": WallScene,
+        "hand_x": ChairScene,
+        "hand_x_from_com": ChairScene,
+        "hand_x_search": ChairScene,
+        "forearms_vertical": ChairScene,
+    }
 
     com_x: float = 0.2
     hand_height: float = 1.1
@@ -140,7 +127,7 @@ class Scenario:
     name: str = "custom"
     description: str = ""
     robot: RobotSection = field(default_factory=RobotSection)
-    scene: SceneSection = field(default_factory=SceneSection)
+    scene: Scene = field(default_factory=WallScene)
     initial: InitialSection = field(default_factory=InitialSection)
     contact: ContactsConfig = field(default_factory=ContactsConfig)
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
@@ -157,23 +144,13 @@ class Scenario:
             raise ScenarioError(
                 f"name {self.name!r} must be letters, digits, '_', '-' and '.' (it names the run's folder under runs/)"
             )
-        r, sc, i, c, st, d, se = (self.robot, self.scene, self.initial, self.contact, self.strategy, self.disturbance,
-                                  self.sensors)  # fmt: skip
+        r, i, c, st, d, se = self.robot, self.initial, self.contact, self.strategy, self.disturbance, self.sensors
         q = self.wbc.qp
         # (key, value, low, high, low open, high open): physical ranges, beyond which a run means nothing
         ranges: list[tuple[str, float, float, float, bool, bool]] = [
             ("robot.sim_mass_scale", r.sim_mass_scale, 0.5, 2.0, False, False),
             ("robot.sim_link_mass_spread", r.sim_link_mass_spread, 0.0, 0.5, False, False),
             ("robot.sim_link_com_spread", r.sim_link_com_spread, 0.0, 0.05, False, False),
-            ("scene.wall_distance", sc.wall_distance, 0.2, 3.0, False, False),
-            ("scene.wall_height", sc.wall_height, 0.5, 5.0, False, False),
-            ("scene.seat_height", sc.seat_height, 0.1, 1.0, True, True),
-            ("scene.seat_front", sc.seat_front, -1.0, 0.0, True, True),  # behind the feet
-            ("scene.seat_tilt", sc.seat_tilt, 0.0, 45.0, False, False),
-            ("scene.armrest_height", sc.armrest_height, sc.seat_height, 1.5, True, True),
-            ("scene.floor_friction", sc.floor_friction, 0.0, 2.0, True, False),
-            ("scene.hand_friction", sc.hand_friction, 0.0, 2.0, True, False),
-            ("scene.seat_friction", sc.seat_friction, 0.0, 2.0, True, False),
             ("initial.com_x", i.com_x, -0.5, 0.5, False, False),
             ("initial.hand_height", i.hand_height, 0.0, 2.5, True, False),
             ("initial.hand_spacing", i.hand_spacing, 0.0, 1.5, True, False),
@@ -233,18 +210,10 @@ class Scenario:
             ("run.duration", self.run.duration, MIN_DURATION, 60.0, False, False),
             ("run.seed", self.run.seed, 0, 2**32 - 1, False, False),
         ]  # fmt: skip
-        for key, value, low, high, low_open, high_open in ranges:
-            below = value <= low if low_open else value < low
-            above = value >= high if high_open else value > high
-            if below or above:
-                interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-                raise ScenarioError(f"{self.name}: {key} must be in {interval}, got {value:g}")
-        if sc.friction_cone not in FRICTION_CONES:
-            raise ScenarioError(
-                f"{self.name}: scene.friction_cone must be one of {', '.join(FRICTION_CONES)}, got {sc.friction_cone!r}"
-            )
-        if sc.kind not in SCENE_KINDS:
-            raise ScenarioError(f"{self.name}: scene.kind must be one of {', '.join(SCENE_KINDS)}, got {sc.kind!r}")
+        for row in ranges:
+            error = out_of_range(*row)
+            if error:
+                raise ScenarioError(f"{self.name}: {error}")
         for f in dataclasses.fields(self.figures):
             if re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is None:
                 raise ScenarioError(
@@ -280,7 +249,9 @@ RENAMED_KEYS = {
 
 
 def renamed(data: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a scenario's parsed data with the keys of `RENAMED_KEYS` moved to their new names."""
+    """A copy of a scenario's parsed data with the keys of `RENAMED_KEYS` moved to their new names, and a
+    scene recorded before 2026-12-22 (one flat table for every kind, its ``kind`` picking the keys read; a
+    chair's armrests under ``initial.hand_spacing``) cut to its kind's keys."""
     out = copy.deepcopy(data)
     for old, new in RENAMED_KEYS.items():
         section, key = old.split(".")
@@ -291,6 +262,12 @@ def renamed(data: dict[str, Any]) -> dict[str, Any]:
             for part in path:
                 node = node.setdefault(part, {})
             node[leaf] = value
+    scene = out.get("scene")
+    if isinstance(scene, dict) and scene.get("kind", WallScene.kind) in SCENES:
+        cls = SCENES[scene.get("kind", WallScene.kind)]
+        if cls is ChairScene and "armrest_spacing" not in scene and "hand_spacing" in out.get("initial", {}):
+            scene["armrest_spacing"] = out["initial"]["hand_spacing"]
+        out["scene"] = {k: v for k, v in scene.items() if k in _section_types(cls)}
     return out
 
 
@@ -316,7 +293,9 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
             raise ScenarioError(f"{key} must be a list of {len(args)} numbers, got {value!r}")
         return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if origin in (types.UnionType, typing.Union):
-        raise ScenarioError(f"{key}: unsupported type")
+        if tp != Scene:
+            raise ScenarioError(f"{key}: unsupported type")
+        return _scene(value, key)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ScenarioError(f"{key} must be a number, got {value!r}")
@@ -337,13 +316,12 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
 
 
 def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    hints = _field_types(cls)
     kwargs = {}
     for key, value in data.items():
         dotted = f"{prefix}.{key}" if prefix else key
-        if key not in names:
-            raise _unknown(dotted, ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in names)))
+        if key not in hints:
+            raise _unknown(dotted, ", ".join(sorted(f"{prefix}.{n}" if prefix else n for n in hints)))
         kwargs[key] = _convert(value, hints[key], dotted)
     try:
         return cls(**kwargs)
@@ -353,14 +331,66 @@ def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
         raise ScenarioError(str(exc)) from None
 
 
+def _field_types(cls: Any) -> dict[str, Any]:
+    """The type of each field of a dataclass that its constructor takes (a scene's ``kind`` it does not)."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.init}
+
+
+def _scene(value: Any, key: str) -> Scene:
+    """A scene from its table: ``kind`` (default ``wall``) picks the type, whose fields are the other keys."""
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{key} must be a table")
+    kind = value.get("kind", WallScene.kind)
+    if kind not in SCENES:
+        raise ScenarioError(f"{key}.kind must be one of {', '.join(SCENES)}, got {kind!r}")
+    cls = SCENES[kind]
+    keys = _field_types(cls)
+    for name in value:
+        if name != "kind" and name not in keys:
+            known = ", ".join(f"{key}.{n}" for n in sorted(keys))
+            raise ScenarioError(f"{key}.{name} is not a key of a {kind} scene (its keys: {key}.kind, {known})")
+    scene: Scene = _build(cls, {k: v for k, v in value.items() if k != "kind"}, key)
+    return scene
+
+
+def _section_types(node: Any) -> dict[str, Any]:
+    """The keys of a section (a dataclass, or the `Scene` union: the keys of any of its types) and their
+    types; empty for a leaf."""
+    if node == Scene:
+        out: dict[str, Any] = {}
+        for cls in SCENES.values():
+            out |= _section_types(cls)
+        return out
+    if dataclasses.is_dataclass(node):
+        hints = typing.get_type_hints(node)
+        return {f.name: hints[f.name] for f in dataclasses.fields(node)}
+    return {}
+
+
+def _is_section(node: Any) -> bool:
+    return node == Scene or dataclasses.is_dataclass(node)
+
+
 def json_sha256(data: Any) -> str:
     """The SHA-256 of ``data`` as canonical JSON (sorted keys): a scenario's or a file's fingerprint."""
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 def scenario_with(data: dict[str, Any], overrides: list[str]) -> Scenario:
-    """A `Scenario` from a scenario file's parsed TOML with ``KEY=VALUE`` overrides applied, every key checked."""
-    return scenario_from_dict(apply_overrides(data, overrides))
+    """A `Scenario` from a scenario file's parsed TOML with ``KEY=VALUE`` overrides applied, every key checked;
+    an ``initial`` key that its scene does not read (`InitialSection.SCENE_KEYS`) is refused."""
+    merged = apply_overrides(data, overrides)
+    scenario = scenario_from_dict(merged)
+    for key in merged.get("initial", {}):
+        reader = InitialSection.SCENE_KEYS.get(key)
+        if reader is not None and not isinstance(scenario.scene, reader):
+            hint = " (on a chair the hands go on the armrests: scene.armrest_spacing)" if key == "hand_spacing" else ""
+            raise ScenarioError(
+                f"{scenario.name}: initial.{key} is read on a {reader.kind} only, "  # type: ignore[attr-defined]
+                f"and the scene is a {scenario.scene.kind}{hint}"
+            )
+    return scenario
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
@@ -390,23 +420,26 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 
 def field_type(dotted: str) -> Any:
-    """The type of a scenario key (``initial.com_x`` -> float); `ScenarioError` for a key that is no field."""
+    """The type of a scenario key (``initial.com_x`` -> float); `ScenarioError` for a key that is no field
+    (of any scene, for a ``scene.`` key)."""
     node: Any = Scenario
     parts = dotted.split(".")
     for i, part in enumerate(parts):
-        hints = typing.get_type_hints(node) if dataclasses.is_dataclass(node) else {}
-        if part not in hints or (i < len(parts) - 1 and not dataclasses.is_dataclass(hints[part])):
+        hints = _section_types(node)
+        if part not in hints or (i < len(parts) - 1 and not _is_section(hints[part])):
             raise ScenarioError(f"unknown key {dotted!r}")
         node = hints[part]
-    if dataclasses.is_dataclass(node):
+    if _is_section(node):
         raise ScenarioError(f"{dotted!r} is a section, not a key")
     return node
 
 
 def key_value(scenario: Scenario, dotted: str) -> Any:
-    """The value of a scenario key (``initial.com_x`` -> 0.23)."""
+    """The value of a scenario key (``initial.com_x`` -> 0.23); `ScenarioError` for a key its scene has not."""
     node: Any = scenario
     for part in dotted.split("."):
+        if not hasattr(node, part):
+            raise ScenarioError(f"{scenario.name}: its {scenario.scene.kind} scene has no key {dotted!r}")
         node = getattr(node, part)
     return node
 
@@ -419,13 +452,14 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         path, value = parse_override(text)
         node: Any = Scenario
         for part in path[:-1]:
-            hints = typing.get_type_hints(node) if dataclasses.is_dataclass(node) else {}
-            if part not in hints or not dataclasses.is_dataclass(hints[part]):
+            hints = _section_types(node)
+            if part not in hints or not _is_section(hints[part]):
                 raise _unknown(".".join(path))
             node = hints[part]
-        if not dataclasses.is_dataclass(node) or path[-1] not in typing.get_type_hints(node):
-            known = ", ".join(sorted(f"{'.'.join(path[:-1])}.{n}" for n in typing.get_type_hints(node)))
-            raise _unknown(".".join(path), known if dataclasses.is_dataclass(node) and path[:-1] else "")
+        hints = _section_types(node)
+        if path[-1] not in hints or _is_section(hints[path[-1]]):
+            known = ", ".join(sorted(f"{'.'.join(path[:-1])}.{n}" for n in hints))
+            raise _unknown(".".join(path), known if path[:-1] else "")
         target = out
         for part in path[:-1]:
             target = target.setdefault(part, {})

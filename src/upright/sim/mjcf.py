@@ -48,7 +48,6 @@ from upright.sim.scene import CHAIR_LEG, ChairScene, Scene, WallScene
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # robot geoms touch env geoms only
 ENV_CONTYPE, ENV_CONAFFINITY = 1, 2
 SOLE_THICKNESS = 0.02  # m, height of the sole box above the sole plane
-FRICTION_CONES = ("elliptic", "pyramidal")  # MuJoCo's option/cone, see `PhysicsConfig.friction_cone`
 
 
 @dataclass(frozen=True)
@@ -68,10 +67,6 @@ class PhysicsConfig:
             uniformly from [-spread, spread]; the rotational inertia about the CoM is kept.
         perturbation_seed: seeds both draws (bodies in the order of the Pinocchio joints), so a perturbed model
             is a pure function of the config.
-        friction_cone: ``"elliptic"``, Coulomb's round cone, which holds every tangential force the wrench QP's
-            inscribed pyramid |f1|, |f2| <= mu f_n / sqrt(2) allows, whatever the orientation of MuJoCo's
-            contact frame; or ``"pyramidal"``, MuJoCo's default, the diamond |f1| + |f2| <= mu f_n in that
-            frame, which a diagonal force the QP allows lies outside of (it slips).
     """
 
     timestep: float = 0.001
@@ -82,13 +77,8 @@ class PhysicsConfig:
     link_mass_spread: float = 0.0
     link_com_spread: float = 0.0
     perturbation_seed: int = 0
-    friction_cone: str = "elliptic"
 
     def __post_init__(self) -> None:
-        if self.friction_cone not in FRICTION_CONES:
-            raise SimulationError(
-                f"physics.friction_cone must be one of {', '.join(FRICTION_CONES)}, got {self.friction_cone!r}"
-            )
         if not (0.0 < self.timestep <= 0.001):
             raise SimulationError(f"physics.timestep must be in (0, 0.001] s, got {self.timestep}")
         if self.solref[0] < 2.0 * self.timestep:
@@ -138,7 +128,7 @@ class MjcfBuilder:
         self.robot = robot
         self.scene = scene
         self.physics = physics or PhysicsConfig()
-        self.root = ET.Element("mujoco", model=f"upright-{robot.spec.name}-{scene.name}")
+        self.root = ET.Element("mujoco", model=f"upright-{robot.spec.name}-{scene.kind}")
         self._assets = ET.SubElement(self.root, "asset")
         self._mesh_names: dict[tuple[str, str], str] = {}
         self._write_options()
@@ -165,7 +155,7 @@ class MjcfBuilder:
             "option",
             timestep=f"{p.timestep:.9g}",
             integrator="implicitfast",
-            cone=p.friction_cone,
+            cone=self.scene.friction_cone,
             gravity=f"0 0 {-GRAVITY:g}",
         )
         ET.SubElement(option, "flag", energy="enable")
@@ -220,9 +210,8 @@ class MjcfBuilder:
         ET.SubElement(world, "light", name="key", pos="1.5 -2 3.5", dir="-0.4 0.5 -1", diffuse="0.5 0.5 0.5")
         self._env_geom(world, "floor", s.floor_friction, type="plane", size="6 6 0.1", material="floor")
         if isinstance(s, WallScene):
-            w = s.wall
-            centre = (w.distance + 0.5 * w.thickness, 0.0, 0.5 * w.height)
-            half = (0.5 * w.thickness, 0.5 * w.width, 0.5 * w.height)
+            centre = (s.wall_distance + 0.5 * s.wall_thickness, 0.0, 0.5 * s.wall_height)
+            half = (0.5 * s.wall_thickness, 0.5 * s.wall_width, 0.5 * s.wall_height)
             self._env_geom(
                 world, "wall", s.hand_friction, type="box", pos=_fmt(centre), size=_fmt(half), material="wall"
             )
@@ -232,15 +221,14 @@ class MjcfBuilder:
     def _write_chair(self, world: ET.Element, s: ChairScene) -> None:
         """A seat slab on four legs (the space under its front stays free for the heels and calves) and, when
         asked, two armrest bars, each on a post at its back end."""
-        c = s.chair
         half_leg = 0.5 * CHAIR_LEG
-        slab_half = (0.5 * c.seat_depth, 0.5 * c.seat_width, 0.5 * c.seat_thickness)
+        slab_half = (0.5 * s.seat_depth, 0.5 * s.seat_width, 0.5 * s.seat_thickness)
         # the slab turned about y by the tilt: its local +x (forward) points down by seat_tilt
-        cos, sin = math.cos(c.seat_tilt), math.sin(c.seat_tilt)
+        cos, sin = math.cos(s.tilt), math.sin(s.tilt)
         slab_centre = (
-            c.seat_front - slab_half[0] * cos - slab_half[2] * sin,
+            s.seat_front - slab_half[0] * cos - slab_half[2] * sin,
             0.0,
-            c.seat_height + slab_half[0] * sin - slab_half[2] * cos,
+            s.seat_height + slab_half[0] * sin - slab_half[2] * cos,
         )
         self._env_geom(
             world,
@@ -249,28 +237,28 @@ class MjcfBuilder:
             type="box",
             pos=_fmt(slab_centre),
             size=_fmt(slab_half),
-            euler=_fmt((0.0, c.seat_tilt, 0.0)),
+            euler=_fmt((0.0, s.tilt, 0.0)),
             material="furniture",
         )
-        for fb, x in (("front", c.seat_front - half_leg), ("back", c.seat_back + half_leg)):
-            leg_half_height = 0.5 * (c.seat_top(x) - c.seat_thickness / cos)  # up to the slab's underside
+        for fb, x in (("front", s.seat_front - half_leg), ("back", s.seat_back + half_leg)):
+            leg_half_height = 0.5 * (s.seat_top(x) - s.seat_thickness / cos)  # up to the slab's underside
             for side, sign in (("left", 1.0), ("right", -1.0)):
                 self._env_geom(
                     world,
                     f"chair_leg_{fb}_{side}",
                     s.seat_friction,
                     type="box",
-                    pos=_fmt((x, sign * (0.5 * c.seat_width - half_leg), leg_half_height)),
+                    pos=_fmt((x, sign * (0.5 * s.seat_width - half_leg), leg_half_height)),
                     size=_fmt((half_leg, half_leg, leg_half_height)),
                     material="furniture",
                 )
-        if not c.armrests:
+        if not s.armrests:
             return
-        bar_half = (0.5 * c.armrest_length, 0.5 * c.armrest_width, 0.5 * CHAIR_LEG)
-        post_half_height = 0.5 * (c.armrest_height - CHAIR_LEG)
+        bar_half = (0.5 * s.armrest_length, 0.5 * s.armrest_width, 0.5 * CHAIR_LEG)
+        post_half_height = 0.5 * (s.armrest_height - CHAIR_LEG)
         for side, sign in (("left", 1.0), ("right", -1.0)):
-            y = sign * 0.5 * c.armrest_spacing
-            centre = (c.armrest_front - bar_half[0], y, c.armrest_height - bar_half[2])
+            y = sign * 0.5 * s.armrest_spacing
+            centre = (s.armrest_front - bar_half[0], y, s.armrest_height - bar_half[2])
             self._env_geom(
                 world,
                 f"armrest_{side}",
@@ -280,14 +268,14 @@ class MjcfBuilder:
                 size=_fmt(bar_half),
                 material="furniture",
             )
-            post = (c.armrest_back + half_leg, y, post_half_height)
+            post = (s.armrest_back + half_leg, y, post_half_height)
             self._env_geom(
                 world,
                 f"armrest_post_{side}",
                 s.seat_friction,
                 type="box",
                 pos=_fmt(post),
-                size=_fmt((half_leg, 0.5 * c.armrest_width, post_half_height)),
+                size=_fmt((half_leg, 0.5 * s.armrest_width, post_half_height)),
                 material="furniture",
             )
 

@@ -19,7 +19,9 @@ A shove given as ``velocity`` changes the robot's CoM velocity by that much what
 about the same fraction of its feet's length on a 33 kg G1 as on a 90 kg Talos (b = sqrt(z/g) and the soles
 scale together); a shove given as ``impulse`` is the same force on every robot.
 
-Every draw is made from the trial's own generator, so a trial's overrides are a pure function of its seed.
+Every draw is made from the trial's own generator, so a trial's overrides are a pure function of its seed. A
+key that the scenario does not have (a seat's friction on a wall) is drawn all the same and left out of the
+trial's overrides: every scenario gets the same draws of the keys it has.
 """
 
 from __future__ import annotations
@@ -72,14 +74,18 @@ class Profile:
 
     def draw(self, rng: np.random.Generator, base: Scenario) -> list[str]:
         """One trial's overrides (``KEY=VALUE``), drawn from ``rng``; offsets are added to ``base``'s values."""
-        out = [f"{key}={_toml(value)}" for key, value in self.fixed]
+        out = [f"{key}={_toml(value)}" for key, value in self.fixed if has_key(base, key)]
         for key, low, high in self.uniform:
             if field_type(key) is int:
-                out.append(f"{key}={int(rng.integers(int(low), int(high) + 1))}")
+                value = str(int(rng.integers(int(low), int(high) + 1)))
             else:
-                out.append(f"{key}={format_value(rng.uniform(low, high))}")
+                value = format_value(rng.uniform(low, high))
+            if has_key(base, key):
+                out.append(f"{key}={value}")
         for key, low, high in self.offset:
-            out.append(f"{key}={format_value(float(key_value(base, key)) + rng.uniform(low, high))}")
+            offset = rng.uniform(low, high)
+            if has_key(base, key):
+                out.append(f"{key}={format_value(float(key_value(base, key)) + offset)}")
         if self.shove is not None:
             s = self.shove
             hit = rng.uniform() < s.probability
@@ -100,16 +106,27 @@ class Profile:
 
     def extremes(self, base: Scenario) -> tuple[list[str], list[str]]:
         """The overrides with every range at its low end, and at its high end (to check them before a sweep)."""
-        low = [f"{k}={_toml(v)}" for k, v in self.fixed]
+        low = [f"{k}={_toml(v)}" for k, v in self.fixed if has_key(base, k)]
         high = list(low)
         for key, lo, hi in self.uniform:
+            if not has_key(base, key):
+                continue
             cast = (lambda x: str(int(x))) if field_type(key) is int else format_value
             low.append(f"{key}={cast(lo)}")
             high.append(f"{key}={cast(hi)}")
-        for key, lo, hi in self.offset:
+        for key, lo, hi in (row for row in self.offset if has_key(base, row[0])):
             low.append(f"{key}={format_value(float(key_value(base, key)) + lo)}")
             high.append(f"{key}={format_value(float(key_value(base, key)) + hi)}")
         return low, high
+
+
+def has_key(scenario: Scenario, key: str) -> bool:
+    """Whether ``scenario`` has the key (a wall scenario has no ``scene.seat_friction``)."""
+    try:
+        key_value(scenario, key)
+    except ScenarioError:
+        return False
+    return True
 
 
 @cache
