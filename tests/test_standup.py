@@ -230,3 +230,30 @@ def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path:
     shipped = run_scenario(load_scenario("wall", short), tmp_path / "s", video=False, plots=False)
     assert paper.log["q"][:, joint].max() > 0.75
     assert shipped.log["q"][:, joint].max() < 0.2
+
+
+def test_the_strategy_s_sized_constants_follow_the_robot_s_size(robot) -> None:
+    """Left unset, the strategy's lengths scale with the standing CoM height h and its times and speeds with
+    sqrt(h) (a pendulum's b = sqrt(h/g)): in units of h and b they are the same on every robot, and on Talos
+    they are the values it was tuned with. Given, a value is used as it is."""
+    from upright.control.standup import StandUp, StandUpConfig
+    from upright.control.wbc import PassivityWbc
+    from upright.physics import GRAVITY
+
+    q0 = robot.standing_configuration()
+    standup = StandUp(robot, PassivityWbc(robot), q0)
+    h = robot.standing_com_height
+    b = np.sqrt(h / GRAVITY)
+    talos_h = 0.876683554301782
+    talos_b = np.sqrt(talos_h / GRAVITY)
+    assert standup.horizon / b == pytest.approx(0.15 / talos_b, rel=1e-12)
+    assert (standup.max_height - h) / h == pytest.approx(0.02 / talos_h, rel=1e-12)
+    assert (h - standup.min_height) / h == pytest.approx(0.06 / talos_h, rel=1e-12)
+    config = StandUpConfig()
+    assert config.sized("settle_speed", h) / np.sqrt(GRAVITY * h) == pytest.approx(0.05 / np.sqrt(GRAVITY * talos_h))
+    assert config.sized("cmp_max_offset", h) / h == pytest.approx(0.2 / talos_h, rel=1e-12)
+    if robot.spec.name == "talos":  # the tuned values, to the bit
+        tuned = {"push_smoothing": 0.05, "switch_horizon": 0.15, "max_height_gain": 0.02, "cmp_max_offset": 0.2}
+        assert {k: config.sized(k, h) for k in tuned} == tuned
+    given = StandUp(robot, PassivityWbc(robot), q0, StandUpConfig(switch_horizon=0.2, max_height_gain=0.01))
+    assert given.horizon == 0.2 and given.max_height == pytest.approx(h + 0.01)

@@ -85,6 +85,19 @@ PHASE_CODES = {Phase.BALANCE: 0, Phase.PUSH: 1, Phase.RISING: 2, Phase.STANDING:
 
 CMP_LIMIT_FROM = {"off": None, "rising": Phase.RISING, "standing": Phase.STANDING}  # StandUpConfig.cmp_limit
 
+REFERENCE_COM_HEIGHT = 0.876683554301782  # m, Talos's standing CoM height: the size the defaults were tuned at
+# The constants of `StandUpConfig` that scale with the robot's size, their values at Talos's size and the power
+# of the length scale (standing CoM height over Talos's) they go with: dynamic similarity at the same gravity
+# (Froude): lengths as the size, times and speeds as its square root.
+SIZE_SCALED = {
+    "push_smoothing": (0.05, 0.5),
+    "switch_horizon": (0.15, 0.5),
+    "settle_speed": (0.05, 0.5),
+    "max_height_gain": (0.02, 1.0),
+    "min_height_drop": (0.06, 1.0),
+    "cmp_max_offset": (CmpLimitConfig.max_offset, 1.0),
+}
+
 
 @dataclass(frozen=True)
 class StandUpConfig:
@@ -93,8 +106,9 @@ class StandUpConfig:
     Attributes:
         push_start: time of the standing-up command (s); the paper's 0.1 s.
         push_acceleration: K of (11) (m/s^2); 5.
-        push_smoothing: K_t of (25) (s); 0.05.
-        switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring.
+        push_smoothing: K_t of (25) (s); the paper's 0.05 at Talos's size.
+        switch_horizon: T-bar of (16) (s); not given by the paper, see the module docstring; 0.15 at Talos's
+            size.
         elbow_threshold_deg: detach a hand when its elbow is within this angle of straight (degrees); 40.
         elbow_extension: 0: the fixed ``elbow_threshold_deg``, as printed. Else an arm counts as at the
             singularity only once it has also extended by this fraction of its starting angle theta_0 from
@@ -104,14 +118,16 @@ class StandUpConfig:
         hand_release_time: duration of a hand's release ramp (s).
         seat_release_time: duration of the seat surfaces' release ramp at seat-off (s).
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
-        settle_speed: CoM speed below which the robot counts as still (m/s).
+        settle_speed: CoM speed below which the robot counts as still (m/s); 0.05 at Talos's size.
         settle_time: how long it must stay still with the DCM inside the shrunk polygon (s).
         x_off_ratio, x_th_ratio: x_off and x_th of (17) and (20) as fractions of x_cor (paper: 0.02 and 0.05
             of 0.08 m).
-        max_height_gain: the final height of (18) is capped at the nominal standing CoM height plus this (m).
+        max_height_gain: the final height of (18) is capped at the nominal standing CoM height plus this (m;
+            0.02 at Talos's size).
             (18) follows the DCM and knows nothing of the legs: in the wall run it gives 0.94 m, above Talos's
             straight-leg CoM height (0.931 m), and the knees hit their limit (and singularity) at 0 rad.
-        min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m).
+        min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m;
+            0.06 at Talos's size).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
@@ -121,7 +137,8 @@ class StandUpConfig:
         cmp_limit: from when the WBC limits the desired CoM wrench to what the feet can do
             (`upright.control.cmp`), beyond the paper: ``"rising"`` from the switch, ``"standing"`` once
             settled; ``"off"`` gives the QP the desired wrench as it is, as printed.
-        cmp_max_offset: how far beyond the CoP (m) that limit may move the CMP when the moment gives way.
+        cmp_max_offset: how far beyond the CoP (m) that limit may move the CMP when the moment gives way (0.2
+            at Talos's size).
         cmp_dcm_gain: kappa, the DCM convergence that limit protects.
         standing_cop_margin: the feet's CoP margin (m) from the moment the robot has settled, in place of the
             contacts' own (the standing robot's feet stay flat with the CoP nearer their edges than the push
@@ -129,26 +146,31 @@ class StandUpConfig:
             negative: the contacts' own margin throughout.
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
+
+    The fields of `SIZE_SCALED` left at None take their Talos value scaled to the robot (`sized`): lengths
+    by the length scale s = standing CoM height / Talos's (`REFERENCE_COM_HEIGHT`), times and speeds by its
+    square root, as a pendulum's (b = sqrt(z/g)); K, an acceleration, stays. For G1 s = 0.79, for iCub 0.54.
+    The ramps' durations (release times, ``posture_time``, ``settle_time``) are chosen, not scaled.
     """
 
     push_start: float = 0.1
     push_acceleration: float = 5.0
-    push_smoothing: float = 0.05
-    switch_horizon: float = 0.15
+    push_smoothing: float | None = None
+    switch_horizon: float | None = None
     elbow_threshold_deg: float = 40.0
     elbow_extension: float = 0.0
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     posture_time: float = 1.0
-    settle_speed: float = 0.05
+    settle_speed: float | None = None
     settle_time: float = 0.2
     x_off_ratio: float = 0.25
     x_th_ratio: float = 0.625
-    max_height_gain: float = 0.02
-    min_height_drop: float = 0.06
+    max_height_gain: float | None = None
+    min_height_drop: float | None = None
     switch_vrp_on_feet: bool = False
     cmp_limit: str = "off"
-    cmp_max_offset: float = CmpLimitConfig.max_offset
+    cmp_max_offset: float | None = None
     cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
     standing_cop_margin: float = -1.0
     use_cam: bool = True
@@ -167,9 +189,14 @@ class StandUpConfig:
         """The phase from which the CoM wrench is limited (None: never)."""
         return CMP_LIMIT_FROM[self.cmp_limit]
 
-    @property
-    def cmp_limit_config(self) -> CmpLimitConfig:
-        return CmpLimitConfig(self.cmp_max_offset, self.cmp_dcm_gain)
+    def sized(self, name: str, standing_com_height: float) -> float:
+        """The value of the `SIZE_SCALED` field ``name`` for a robot whose standing CoM is
+        ``standing_com_height`` (m) high: as given, or when None its Talos value scaled to that robot."""
+        value = getattr(self, name)
+        if value is not None:
+            return float(value)
+        talos, power = SIZE_SCALED[name]
+        return float(talos * (standing_com_height / REFERENCE_COM_HEIGHT) ** power)
 
 
 @dataclass(frozen=True)
@@ -233,13 +260,15 @@ class StandUp:
         reference (21)."""
         self.robot = robot
         self.wbc = wbc
-        self.config = config or StandUpConfig()
+        self.config = c = config or StandUpConfig()
+        height = robot.standing_com_height
         self.cam_config = cam or CamConfig()
         self.dt = dt
         self.q0 = np.array(q0, dtype=float)
         self.x0 = robot.com(self.q0)
         self.b = dcm.time_constant(float(self.x0[2]))
-        self.alpha = dcm.alpha(self.config.switch_horizon, self.b)
+        self.horizon = c.sized("switch_horizon", height)
+        self.alpha = dcm.alpha(self.horizon, self.b)
         self.pendulum_length = float(np.hypot(self.x0[0], self.x0[2]))
         self.direction = -math.copysign(1.0, float(self.x0[0]))
         self.x_cor = robot.spec.soles[0].x_cor
@@ -262,8 +291,11 @@ class StandUp:
         self._standing = standing[7:]
         upright = pin.Quaternion(standing[3:7]).matrix()  # the base as it stands
         self._joint_indices = np.arange(robot.n_joints)
-        self.max_height = robot.standing_com_height + self.config.max_height_gain
-        self.min_height = robot.standing_com_height - self.config.min_height_drop
+        self.max_height = height + c.sized("max_height_gain", height)
+        self.min_height = height - c.sized("min_height_drop", height)
+        self._settle_speed = c.sized("settle_speed", height)
+        self._push_smoothing = c.sized("push_smoothing", height)
+        self._cmp_limit = CmpLimitConfig(c.sized("cmp_max_offset", height), c.cmp_dcm_gain)
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
         (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
         self._switch_vrp_x: tuple[float, float] | None = None
@@ -469,7 +501,7 @@ class StandUp:
     def _start_rising(self, t: float, xi: np.ndarray, v: np.ndarray, terms: ModelTerms) -> None:
         self.phase = Phase.RISING
         if self.config.cmp_limit_from is Phase.RISING:
-            self.wbc.set_cmp_limit(self.config.cmp_limit_config)
+            self.wbc.set_cmp_limit(self._cmp_limit)
         self.events["switch"] = t
         self._switch_time = t
         z_f = dcm.final_height(float(xi[2]), float(v[2]), self.alpha)  # (18)
@@ -480,9 +512,7 @@ class StandUp:
         for axis in range(3):
             v0 = (float(xi[axis]) - (1.0 - self.alpha) * final[axis]) / self.alpha  # (15) solved for v_0
             self._plans.append(
-                dcm.LinearVrpPlan(
-                    xi0=float(xi[axis]), v0=v0, v_final=final[axis], horizon=self.config.switch_horizon, b=self.b
-                )
+                dcm.LinearVrpPlan(xi0=float(xi[axis]), v0=v0, v_final=final[axis], horizon=self.horizon, b=self.b)
             )
         self._plan_com = np.array(terms.com, dtype=float)
         self._plan_t = t
@@ -496,7 +526,7 @@ class StandUp:
 
     def _check_settled(self, t: float, velocity: np.ndarray, xi: np.ndarray) -> None:
         inside = abs(xi[0]) <= self.x_cor - self.x_off and abs(xi[1]) <= self._half_width
-        if np.linalg.norm(velocity) < self.config.settle_speed and inside:
+        if np.linalg.norm(velocity) < self._settle_speed and inside:
             if self._still_since is None:
                 self._still_since = t
             elif t - self._still_since >= self.config.settle_time - 1e-12:
@@ -516,13 +546,13 @@ class StandUp:
                 assert isinstance(contact, SurfaceContact)
                 contact.set_cop_margin(margin)
         if self.config.cmp_limit_from is Phase.STANDING:
-            self.wbc.set_cmp_limit(self.config.cmp_limit_config)
+            self.wbc.set_cmp_limit(self._cmp_limit)
 
     def _push_acceleration(self, t: float) -> float:
         """(11) smoothed by (25)."""
         c = self.config
         s = max(t - c.push_start, 0.0)
-        return self.direction * c.push_acceleration * s / (s + c.push_smoothing)
+        return self.direction * c.push_acceleration * s / (s + self._push_smoothing)
 
     # -- references --------------------------------------------------------------------------------------
     def _reference(self, t: float, est, terms: ModelTerms) -> tuple[WbcReference, np.ndarray, np.ndarray]:

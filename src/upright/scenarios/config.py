@@ -147,7 +147,7 @@ class Scenario:
         r, i, c, st, d, se = self.robot, self.initial, self.contact, self.strategy, self.disturbance, self.sensors
         q = self.wbc.qp
         # (key, value, low, high, low open, high open): physical ranges, beyond which a run means nothing
-        ranges: list[tuple[str, float, float, float, bool, bool]] = [
+        ranges: list[tuple[str, float | None, float, float, bool, bool]] = [  # None: derived from the robot
             ("robot.sim_mass_scale", r.sim_mass_scale, 0.5, 2.0, False, False),
             ("robot.sim_link_mass_spread", r.sim_link_mass_spread, 0.0, 0.5, False, False),
             ("robot.sim_link_com_spread", r.sim_link_com_spread, 0.0, 0.05, False, False),
@@ -210,8 +210,8 @@ class Scenario:
             ("run.duration", self.run.duration, MIN_DURATION, 60.0, False, False),
             ("run.seed", self.run.seed, 0, 2**32 - 1, False, False),
         ]  # fmt: skip
-        for row in ranges:
-            error = out_of_range(*row)
+        for key, value, low, high, low_open, high_open in ranges:
+            error = None if value is None else out_of_range(key, value, low, high, low_open, high_open)
             if error:
                 raise ScenarioError(f"{self.name}: {error}")
         for f in dataclasses.fields(self.figures):
@@ -293,9 +293,12 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
             raise ScenarioError(f"{key} must be a list of {len(args)} numbers, got {value!r}")
         return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if origin in (types.UnionType, typing.Union):
-        if tp != Scene:
+        if tp == Scene:
+            return _scene(value, key)
+        given = _optional(tp)
+        if given is None:
             raise ScenarioError(f"{key}: unsupported type")
-        return _scene(value, key)
+        return None if value is None else _convert(value, given, key)  # None (a record's null): not given
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ScenarioError(f"{key} must be a number, got {value!r}")
@@ -335,6 +338,14 @@ def _field_types(cls: Any) -> dict[str, Any]:
     """The type of each field of a dataclass that its constructor takes (a scene's ``kind`` it does not)."""
     hints = typing.get_type_hints(cls)
     return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.init}
+
+
+def _optional(tp: Any) -> Any:
+    """``X`` for ``X | None`` (a key whose default is derived, e.g. from the robot's size), else None."""
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) in (types.UnionType, typing.Union) and len(args) == 2 and type(None) in args:
+        return args[0] if args[1] is type(None) else args[1]
+    return None
 
 
 def _scene(value: Any, key: str) -> Scene:
@@ -431,7 +442,7 @@ def field_type(dotted: str) -> Any:
         node = hints[part]
     if _is_section(node):
         raise ScenarioError(f"{dotted!r} is a section, not a key")
-    return node
+    return _optional(node) or node
 
 
 def key_value(scenario: Scenario, dotted: str) -> Any:

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from upright.scenarios import read_scenario
-from upright.scenarios.config import Scenario, ScenarioError, json_sha256, key_value, scenario_with
+from upright.scenarios.config import Scenario, ScenarioError, json_sha256, scenario_with
 from upright.sweep.grid import GridAxis, grid_cells
-from upright.sweep.profile import Profile, load_profile
+from upright.sweep.profile import Profile, load_profile, value_of
 from upright.sweep.trial import Trial, draw_generator, trial_seed
 
 MAX_TRIALS = 100_000
@@ -95,5 +95,5 @@ def make_plan(spec: SweepSpec) -> Plan:
             seed = trial_seed(spec.seed, index)
             draws = profile.draw(draw_generator(seed), scenario) if profile is not None else []
             trials.append(Trial(index, c, seed, tuple(fixed + draws + [f"run.seed={seed}"])))
-    defaults = tuple(float(key_value(base, a.key)) for a in axes)
+    defaults = tuple(value_of(base, a.key) for a in axes)
     return Plan(spec, data, json_sha256(data), axes, cells, defaults, base, profile, tuple(trials))

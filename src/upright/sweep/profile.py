@@ -85,7 +85,7 @@ class Profile:
         for key, low, high in self.offset:
             offset = rng.uniform(low, high)
             if has_key(base, key):
-                out.append(f"{key}={format_value(float(key_value(base, key)) + offset)}")
+                out.append(f"{key}={format_value(value_of(base, key) + offset)}")
         if self.shove is not None:
             s = self.shove
             hit = rng.uniform() < s.probability
@@ -115,9 +115,18 @@ class Profile:
             low.append(f"{key}={cast(lo)}")
             high.append(f"{key}={cast(hi)}")
         for key, lo, hi in (row for row in self.offset if has_key(base, row[0])):
-            low.append(f"{key}={format_value(float(key_value(base, key)) + lo)}")
-            high.append(f"{key}={format_value(float(key_value(base, key)) + hi)}")
+            low.append(f"{key}={format_value(value_of(base, key) + lo)}")
+            high.append(f"{key}={format_value(value_of(base, key) + hi)}")
         return low, high
+
+
+def value_of(scenario: Scenario, key: str) -> float:
+    """The number a key has in ``scenario``; a ``strategy.`` key left to the robot's size (None) is given the
+    value the run derives for its robot (`StandUpConfig.sized`)."""
+    value = key_value(scenario, key)
+    if value is None and key.startswith("strategy."):
+        value = scenario.strategy.sized(key.removeprefix("strategy."), standing_com_height(scenario.robot.name))
+    return float(value)
 
 
 def has_key(scenario: Scenario, key: str) -> bool:
@@ -130,12 +139,21 @@ def has_key(scenario: Scenario, key: str) -> bool:
 
 
 @cache
-def robot_mass(name: str) -> float:
-    """The nominal mass (kg) of a registered robot (its control model's)."""
+def _robot(name: str) -> Any:
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
 
-    return RobotModel(get_robot_spec(name)).mass
+    return RobotModel(get_robot_spec(name))
+
+
+def robot_mass(name: str) -> float:
+    """The nominal mass (kg) of a registered robot (its control model's)."""
+    return float(_robot(name).mass)
+
+
+def standing_com_height(name: str) -> float:
+    """The standing CoM height (m) of a registered robot (its control model's)."""
+    return float(_robot(name).standing_com_height)
 
 
 def _toml(value: Any) -> str:
