@@ -257,3 +257,17 @@ def test_the_strategy_s_sized_constants_follow_the_robot_s_size(robot) -> None:
         assert {k: config.sized(k, h) for k in tuned} == tuned
     given = StandUp(robot, PassivityWbc(robot), q0, StandUpConfig(switch_horizon=0.2, max_height_gain=0.01))
     assert given.horizon == 0.2 and given.max_height == pytest.approx(h + 0.01)
+
+
+@pytest.mark.parametrize("start, margin", [("standing", 0.03), ("rising", 0.01)])
+def test_the_standing_cop_margin_holds_from_the_phase_asked(start: str, margin: float) -> None:
+    """``strategy.standing_cop_margin_from``: the feet's 1 cm standing margin from settling (the wall's 3 cm
+    margin through the rise) or from the switch on."""
+    from upright.scenarios.build import build
+    from upright.scenarios.run import record
+
+    built = build(load_scenario("wall", [f"strategy.standing_cop_margin_from={start}", "run.duration=0.5"]))
+    log, _ = record(built)
+    assert (log["phase"] == 2).any() and not (log["phase"] == 3).any()  # risen, not yet settled
+    soles = [built.controller.wbc.contacts[s.name] for s in built.robot.spec.soles]
+    assert [s.cop_margin for s in soles] == [margin, margin]

@@ -84,6 +84,7 @@ PHASE_CODES = {Phase.BALANCE: 0, Phase.PUSH: 1, Phase.RISING: 2, Phase.STANDING:
 
 
 CMP_LIMIT_FROM = {"off": None, "rising": Phase.RISING, "standing": Phase.STANDING}  # StandUpConfig.cmp_limit
+MARGIN_FROM = {"rising": Phase.RISING, "standing": Phase.STANDING}  # StandUpConfig.standing_cop_margin_from
 
 REFERENCE_COM_HEIGHT = 0.876683554301782  # m, Talos's standing CoM height: the size the defaults were tuned at
 # The constants of `StandUpConfig` that scale with the robot's size, their values at Talos's size and the power
@@ -144,6 +145,8 @@ class StandUpConfig:
             contacts' own (the standing robot's feet stay flat with the CoP nearer their edges than the push
             needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper;
             negative: the contacts' own margin throughout.
+        standing_cop_margin_from: from when that margin holds, ``"standing"`` once settled or ``"rising"`` from
+            the switch (the rise then has the CoP up to it too), beyond the paper.
         use_cam: run the CAM reference and optimizer (off: the planned waist and arm trajectories are commanded
             as they are, a baseline).
 
@@ -173,11 +176,17 @@ class StandUpConfig:
     cmp_max_offset: float | None = None
     cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
     standing_cop_margin: float = -1.0
+    standing_cop_margin_from: str = "standing"
     use_cam: bool = True
 
     def __post_init__(self) -> None:
         if self.cmp_limit not in CMP_LIMIT_FROM:
             raise StandUpError(f"strategy.cmp_limit must be one of {', '.join(CMP_LIMIT_FROM)}, got {self.cmp_limit!r}")
+        if self.standing_cop_margin_from not in MARGIN_FROM:
+            raise StandUpError(
+                f"strategy.standing_cop_margin_from must be one of {', '.join(MARGIN_FROM)}, "
+                f"got {self.standing_cop_margin_from!r}"
+            )
 
     @property
     def elbow_threshold(self) -> float:
@@ -500,8 +509,7 @@ class StandUp:
 
     def _start_rising(self, t: float, xi: np.ndarray, v: np.ndarray, terms: ModelTerms) -> None:
         self.phase = Phase.RISING
-        if self.config.cmp_limit_from is Phase.RISING:
-            self.wbc.set_cmp_limit(self._cmp_limit)
+        self._start_balance(Phase.RISING)
         self.events["switch"] = t
         self._switch_time = t
         z_f = dcm.final_height(float(xi[2]), float(v[2]), self.alpha)  # (18)
@@ -532,20 +540,20 @@ class StandUp:
             elif t - self._still_since >= self.config.settle_time - 1e-12:
                 self.phase = Phase.STANDING
                 self.events["settled"] = t
-                self._stand_on_feet()
+                self._start_balance(Phase.STANDING)
         else:
             self._still_since = None
 
-    def _stand_on_feet(self) -> None:
-        """Settled: the standing balance of `StandUpConfig` (the feet's standing CoP margin; the CoM wrench
-        limited to what they can do, unless that began at the switch)."""
-        margin = self.config.standing_cop_margin
-        if margin >= 0.0:
+    def _start_balance(self, phase: Phase) -> None:
+        """Entering ``phase`` (rising or standing): the parts of the standing balance of `StandUpConfig` that
+        start there (the feet's standing CoP margin; the CoM wrench limited to what they can do)."""
+        c = self.config
+        if c.standing_cop_margin >= 0.0 and MARGIN_FROM[c.standing_cop_margin_from] is phase:
             for sole in self.robot.spec.soles:
                 contact = self.wbc.contacts[sole.name]
                 assert isinstance(contact, SurfaceContact)
-                contact.set_cop_margin(margin)
-        if self.config.cmp_limit_from is Phase.STANDING:
+                contact.set_cop_margin(c.standing_cop_margin)
+        if c.cmp_limit_from is phase:
             self.wbc.set_cmp_limit(self._cmp_limit)
 
     def _push_acceleration(self, t: float) -> float:
