@@ -108,6 +108,8 @@ def test_the_scene_is_a_type_whose_keys_are_its_own() -> None:
         load_scenario("wall", ["scene.kind=chair"])  # the file's wall keys do not fit a chair
     with pytest.raises(ScenarioError, match="scene.kind must be one of floor, wall, chair, got 'stairs'"):
         load_scenario("wall", ["scene.kind=stairs"])
+    with pytest.raises(ScenarioError, match=r"scene.kind must be one of floor, wall, chair, got \[1\]"):
+        scenario_from_dict(renamed({"scene": {"kind": [1]}}))  # not a name (and unhashable)
     with pytest.raises(ScenarioError, match=r"initial.hand_spacing is read on a wall only.*scene.armrest_spacing"):
         load_scenario("chair", ["initial.hand_spacing=0.7"])
     with pytest.raises(ScenarioError, match="initial.hand_x is read on a chair only"):

@@ -263,8 +263,10 @@ def renamed(data: dict[str, Any]) -> dict[str, Any]:
                 node = node.setdefault(part, {})
             node[leaf] = value
     scene = out.get("scene")
-    if isinstance(scene, dict) and scene.get("kind", WallScene.kind) in SCENES:
-        cls = SCENES[scene.get("kind", WallScene.kind)]
+    kind = scene.get("kind", WallScene.kind) if isinstance(scene, dict) else None
+    if isinstance(kind, str) and kind in SCENES:  # else the scene's own check names what is wrong
+        assert isinstance(scene, dict)
+        cls = SCENES[kind]
         if cls is ChairScene and "armrest_spacing" not in scene and "hand_spacing" in out.get("initial", {}):
             scene["armrest_spacing"] = out["initial"]["hand_spacing"]
         out["scene"] = {k: v for k, v in scene.items() if k in _section_types(cls)}
@@ -336,8 +338,8 @@ def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
 
 def _field_types(cls: Any) -> dict[str, Any]:
     """The type of each field of a dataclass that its constructor takes (a scene's ``kind`` it does not)."""
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.init}
+    init = {f.name for f in dataclasses.fields(cls) if f.init}
+    return {k: v for k, v in _section_types(cls).items() if k in init}
 
 
 def _optional(tp: Any) -> Any:
@@ -353,7 +355,7 @@ def _scene(value: Any, key: str) -> Scene:
     if not isinstance(value, dict):
         raise ScenarioError(f"{key} must be a table")
     kind = value.get("kind", WallScene.kind)
-    if kind not in SCENES:
+    if not isinstance(kind, str) or kind not in SCENES:
         raise ScenarioError(f"{key}.kind must be one of {', '.join(SCENES)}, got {kind!r}")
     cls = SCENES[kind]
     keys = _field_types(cls)
