@@ -160,11 +160,11 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     """Wall, CoM 0.25 m: (16)-(17) with the observer's VRP (as printed) fire while the hands' push is still in
     it; the hands let go at the switch with a DCM the feet cannot bring back, and Talos falls forward. With the
     VRP clamped to what the feet can hold (the wall scenario's setting) the push goes on until the elbows
-    reach the singularity, and it stands up. (Both on the paper's wrench QP, every joint's torque row (22), its
-    fixed elbow threshold and its CAM optimizer: with the scenario's the paper's switch stands up there too, see
-    the README.)"""
+    reach the singularity, and it stands up. (Both on the paper's wrench QP through the rise, every joint's
+    torque row (22), its fixed elbow threshold and its CAM optimizer: with the scenario's, or with only its
+    balance from the switch on, the paper's switch stands up there too, see the README.)"""
     start = ["initial.com_x=0.25", "wbc.free_joint_torque_rows=true", "strategy.elbow_extension=0", "cam.weight=-1",
-             "cam.arms=true"]  # fmt: skip
+             "cam.arms=true", "strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing"]  # fmt: skip
     paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip
     feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
