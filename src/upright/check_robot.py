@@ -31,7 +31,7 @@ from upright.control.contacts import SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel, tilt_from_vertical
 from upright.run import simulate
-from upright.sim.scene import FloorScene
+from upright.sim.scene import FloorScene, WallScene
 from upright.sim.simulator import Simulator
 from upright.video import FRAMED_COM_HEIGHT
 
@@ -176,13 +176,14 @@ def lean_overrides(robot: RobotModel, offset: float) -> list[str]:
 def check_wall_leans(robot: RobotModel) -> Check:
     from upright.scenarios import load_scenario
     from upright.scenarios.build import held_posture, scene_of
-    from upright.scenarios.config import InfeasibleStart, key_value
+    from upright.scenarios.config import InfeasibleStart
 
     rows, held = [], 0
     for offset in LEAN_OFFSETS:
         scenario = load_scenario("wall", lean_overrides(robot, offset))
         scene = scene_of(scenario)
-        start = f"CoM {scenario.initial.com_x:.3f} m, wall {key_value(scenario, 'scene.wall_distance'):.3f} m"
+        assert isinstance(scene, WallScene)  # the `wall` scenario's
+        start = f"CoM {scenario.initial.com_x:.3f} m, wall {scene.wall_distance:.3f} m"
         try:
             held_posture(robot, scenario, scene)
         except InfeasibleStart as exc:

@@ -114,7 +114,9 @@ class Profile:
             cast = (lambda x: str(int(x))) if field_type(key) is int else format_value
             low.append(f"{key}={cast(lo)}")
             high.append(f"{key}={cast(hi)}")
-        for key, lo, hi in (row for row in self.offset if has_key(base, row[0])):
+        for key, lo, hi in self.offset:
+            if not has_key(base, key):
+                continue
             low.append(f"{key}={format_value(value_of(base, key) + lo)}")
             high.append(f"{key}={format_value(value_of(base, key) + hi)}")
         return low, high
