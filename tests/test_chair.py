@@ -1,5 +1,5 @@
-"""The chair scenario's set-up: Talos sits on its thighs with its hands on the armrests, and seat-off happens
-at the switch. (The full stand-up from the chair is in tests/test_standup.py.)"""
+"""The chair scenarios' set-up: Talos sits on its thighs (G1 on its pelvis) with its hands on the armrests, and
+seat-off happens at the switch. (The full stand-up from the chair is in tests/test_standup.py.)"""
 
 from __future__ import annotations
 
@@ -148,3 +148,31 @@ def test_a_thigh_beyond_the_seat_s_front_edge_rests_on_the_seat_behind_it() -> N
         whole = [(placement * np.array([x, y, 0.0]))[0] for x, y in spec.corners]
         assert max(kept) == pytest.approx(front, abs=1e-9) and front < max(whole)
         assert (cut.x_range[1] - cut.x_range[0]) / (spec.x_range[1] - spec.x_range[0]) > MIN_SEAT_OVERLAP
+
+
+@pytest.mark.parametrize("hand_x", [0.0, -0.04])
+def test_g1_sits_on_its_pelvis_symmetric_and_clear(hand_x: float) -> None:
+    """G1's chair start: the pelvis's seat surface flat on the seat and the posture mirror-symmetric (from the
+    standing arms, without the spec's sitting pose, the sitting inverse kinematics finds a twisted one with the
+    hands 4 cm behind the CoM, waist yaw -0.30 rad and the base 7 mm off the mid-plane, and the more loaded
+    hand reaches the elbow singularity and slides off its armrest), and at rest nothing but the soles, the
+    pelvis and the hands touches the chair or the floor, none deeper than 1 mm."""
+    built = build(load_scenario("g1-chair", ["run.duration=0.05", f"initial.hand_x={hand_x}"]))
+    robot, q = built.robot, built.q0
+    seat = robot.frame_placement(q, "pelvis_seat")
+    assert seat.translation[2] == pytest.approx(built.sim.scene.seat_height, abs=1e-5)
+    assert seat.rotation[2, 2] > np.cos(1e-3)
+    assert abs(q[robot.joint_index("waist_yaw_joint") + 7]) < 1e-3
+    assert abs(q[robot.joint_index("waist_roll_joint") + 7]) < 1e-3
+    assert abs(q[1]) < 1e-3  # the base on the mid-plane
+    hands = [robot.frame_placement(q, h.name).translation for h in robot.spec.hands]
+    np.testing.assert_allclose(hands[0] * [1, -1, 1], hands[1], atol=1e-3)
+    sim = built.sim
+    m, d = sim.model, sim.data
+    mujoco.mj_forward(m, d)
+    allowed = {"left_foot", "right_foot", "pelvis_seat", "col_pelvis_contour_link_0", "left_hand", "right_hand"}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        names = {m.geom(c.geom1).name, m.geom(c.geom2).name}
+        assert names & ENV_GEOMS and names - ENV_GEOMS <= allowed, names
+        assert c.dist > -1e-3, names

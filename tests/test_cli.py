@@ -91,7 +91,7 @@ def test_bench_profile_ranks_the_tick_functions() -> None:
 def test_run_refuses_bad_input_with_one_line(tmp_path: Path) -> None:
     one_line_error(
         upright("run", "walls"),
-        "unknown scenario 'walls' (known: chair, g1-wall, g1-wall-50n, icub-wall, wall, wall-50n; "
+        "unknown scenario 'walls' (known: chair, g1-chair, g1-wall, g1-wall-50n, icub-wall, wall, wall-50n; "
         "a file needs a / or .toml",
     )
     one_line_error(upright("run", "wall", "--set", "initial.com_y=1"), "unknown key 'initial.com_y'")

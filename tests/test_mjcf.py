@@ -173,7 +173,8 @@ def test_capsule_links_get_the_capsule_of_their_box(robot: RobotModel) -> None:
     floor as the shank tilts forward from a sitting pose)."""
     links = SHANKS[robot.spec.name]
     capsuled = RobotModel(dataclasses.replace(robot.spec, collision_capsule_links=links), with_geometry=True)
-    boxes = mujoco.MjModel.from_xml_string(build_mjcf(robot, FloorScene()))
+    boxed = RobotModel(dataclasses.replace(robot.spec, collision_capsule_links=()), with_geometry=True)
+    boxes = mujoco.MjModel.from_xml_string(build_mjcf(boxed, FloorScene()))
     capsules = mujoco.MjModel.from_xml_string(build_mjcf(capsuled, FloorScene()))
     assert capsules.ngeom == boxes.ngeom
     changed = [g for g in range(boxes.ngeom) if capsules.geom_type[g] != boxes.geom_type[g]]

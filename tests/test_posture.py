@@ -93,14 +93,16 @@ def test_a_tilted_seat_holds_the_thighs_on_its_plane(talos_sitting: RobotModel) 
         np.testing.assert_allclose(placement.rotation[:, 2], plane.normal, atol=1e-6)
 
 
-def test_a_start_with_the_knees_on_the_wall_is_refused_naming_them() -> None:
-    """G1 leaning far with the wall near: the posture that reaches the targets has its knees in the wall."""
+def test_a_start_with_a_body_in_the_wall_is_refused_naming_it() -> None:
+    """G1 leaning far with the wall near: the posture that reaches the targets has its pelvis in the wall. (With
+    boxes on its shanks the lean from 0.22 m on the 0.50 m wall was refused with the knees in it: the boxes'
+    corners, not the shanks' meshes.)"""
     from upright.scenarios import load_scenario
     from upright.scenarios.build import build
     from upright.scenarios.config import InfeasibleStart
 
-    with pytest.raises(InfeasibleStart, match=r"left_knee_link, right_knee_link touch the wall"):
-        build(load_scenario("g1-wall", ["initial.com_x=0.22", "scene.wall_distance=0.50"]))
+    with pytest.raises(InfeasibleStart, match=r"in the posture that reaches these targets pelvis touch the wall"):
+        build(load_scenario("g1-wall", ["initial.com_x=0.22", "scene.wall_distance=0.40"]))
 
 
 def test_a_start_tilted_beyond_the_fall_criterion_is_refused() -> None:

@@ -76,6 +76,7 @@ def test_every_scenario_stands_up(nominal) -> None:
         # and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise
         "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
+        "g1-chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "g1-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
         "g1-wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
         "icub-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
