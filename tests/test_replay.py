@@ -25,6 +25,21 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+DARK = 0.003  # of the 3D view's pixels darker than 90/255: the robot's meshes (the grid and sky are lighter)
+MOVED = 0.5  # mean absolute pixel difference between the two slider positions
+
+
+def _view(path: Path) -> np.ndarray:
+    """The screenshot's 3D view (left of the panel), RGB as floats."""
+    import imageio.v3 as iio
+
+    return iio.imread(path)[:, :640, :3].astype(float)
+
+
+def _dark(image: np.ndarray) -> float:
+    return float((image.mean(axis=2) < 90).mean())
+
+
 @pytest.fixture(scope="module")
 def wall_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run") / "wall"
@@ -71,20 +86,23 @@ def test_the_replay_renders_in_a_headless_browser_and_the_slider_moves_the_robot
             for t in (0.1, 0.95):
                 replay.slider.value = t
                 replay.show(t)
-                time.sleep(3.0)
-                path = tmp_path / f"t{t}.png"
-                page.screenshot(path=str(path))
+                # The software renderer draws the meshes when it gets to them (seconds on a loaded host): take
+                # screenshots until the robot is in the picture and, for the second, has moved; 60 s at most.
+                for attempt in range(30):
+                    time.sleep(2.0)
+                    path = tmp_path / f"t{t}-{attempt}.png"
+                    page.screenshot(path=str(path))
+                    image = _view(path)
+                    if _dark(image) > DARK and (not shots or np.abs(image - _view(shots[0])).mean() > MOVED):
+                        break
                 shots.append(path)
             browser.close()
     finally:
         replay.stop()
-    import imageio.v3 as iio
-
-    first, second = (iio.imread(s)[:, :640, :3].astype(float) for s in shots)  # the 3D view, left of the panel
+    first, second = (_view(s) for s in shots)
     for image in (first, second):
-        dark = (image.mean(axis=2) < 90).mean()
-        assert dark > 0.003, "no robot in the picture (a blank or all-grid canvas)"
-    assert np.abs(first - second).mean() > 0.5  # the robot moved between the two slider positions
+        assert _dark(image) > DARK, "no robot in the picture (a blank or all-grid canvas)"
+    assert np.abs(first - second).mean() > MOVED  # the robot moved between the two slider positions
 
 
 def test_replay_refuses_a_folder_that_is_not_a_finished_run(tmp_path: Path) -> None:
