@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 # Root reads and writes everything; without these two capabilities it meets file permissions like any user.
@@ -15,16 +16,19 @@ NO_OVERRIDE = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", "--in
 def upright(
     *args: str, env: dict[str, str] | None = None, cwd: Path | None = None, obey_permissions: bool = False
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``upright ARGS`` in a fresh interpreter; ``obey_permissions`` drops root's permission override."""
+    """Run ``upright ARGS`` in a fresh interpreter; ``obey_permissions`` drops root's permission override. Without
+    ``cwd`` it runs in an empty temporary folder, so that the default outputs (``runs/``, ``sweeps/``) of a user's
+    own runs in the checkout (``make demo`` writes ``runs/wall``) neither change what a test sees nor get written."""
     prefix = NO_OVERRIDE if obey_permissions and os.geteuid() == 0 else []
-    return subprocess.run(
-        [*prefix, sys.executable, "-m", "upright.cli", *args],
-        capture_output=True,
-        text=True,
-        env={**os.environ, **(env or {})},
-        cwd=cwd,
-        timeout=600,
-    )
+    with tempfile.TemporaryDirectory() as empty:
+        return subprocess.run(
+            [*prefix, sys.executable, "-m", "upright.cli", *args],
+            capture_output=True,
+            text=True,
+            env={**os.environ, **(env or {})},
+            cwd=cwd or empty,
+            timeout=600,
+        )
 
 
 def one_line_error(result: subprocess.CompletedProcess[str], pattern: str) -> None:
