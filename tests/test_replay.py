@@ -72,7 +72,7 @@ def test_the_replay_renders_in_a_headless_browser_and_the_slider_moves_the_robot
 
     replay = Replay(load_run(wall_run), port=_free_port())
     port = replay.server.get_port()
-    shots = []
+    views: list[np.ndarray] = []
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(
@@ -93,13 +93,13 @@ def test_the_replay_renders_in_a_headless_browser_and_the_slider_moves_the_robot
                     path = tmp_path / f"t{t}-{attempt}.png"
                     page.screenshot(path=str(path))
                     image = _view(path)
-                    if _dark(image) > DARK and (not shots or np.abs(image - _view(shots[0])).mean() > MOVED):
+                    if _dark(image) > DARK and (not views or np.abs(image - views[0]).mean() > MOVED):
                         break
-                shots.append(path)
+                views.append(image)
             browser.close()
     finally:
         replay.stop()
-    first, second = (_view(s) for s in shots)
+    first, second = views
     for image in (first, second):
         assert _dark(image) > DARK, "no robot in the picture (a blank or all-grid canvas)"
     assert np.abs(first - second).mean() > MOVED  # the robot moved between the two slider positions
