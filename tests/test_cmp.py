@@ -3,6 +3,8 @@ single ground force; the priorities between moment and force; the wrench QP then
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -50,6 +52,22 @@ def test_the_limited_wrench_is_one_ground_force_at_a_cop_on_the_usable_range(see
         assert np.allclose(_ground_force_moment(out.wrench, com, out.cop), 0.0, atol=1e-9)
         assert out.wrench[2] == w[2] and out.wrench[5] == w[5]  # normal force and yaw moment untouched
         assert np.all(np.abs(out.cmp_offset) <= config.max_offset + 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_with_the_angular_momentum_the_moment_stays_within_max_offset(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    config = CmpLimitConfig(max_offset=rng.uniform(0.0, 0.3), dcm_gain=rng.uniform(0.0, 2.0), momentum=True)
+    for _ in range(50):
+        w = _wrench(*rng.normal(0.0, [150.0, 60.0, 80.0, 40.0]))
+        com = COM + np.array([*rng.normal(0.0, 0.04, 2), 0.0])
+        vel = np.array([*rng.normal(0.0, 0.3, 2), 0.0])
+        out = limit_com_wrench(w, com, vel, np.zeros(2), RANGES, 0.0, config, rng.normal(0.0, 5.0, 3))
+        assert np.allclose(_ground_force_moment(out.wrench, com, out.cop), 0.0, atol=1e-9)
+        if out.active:
+            shift = np.array([out.wrench[4], -out.wrench[3]]) / out.wrench[2]  # r - p per axis
+            limited = out.cop != out.cop_needed
+            assert np.all(np.abs(shift[limited]) <= config.max_offset + 1e-12)
 
 
 def test_with_the_dcm_inside_the_moment_is_kept_and_the_force_gives_way() -> None:
@@ -110,6 +128,84 @@ def test_sideways_the_same_rules_hold_with_the_roll_moment() -> None:
 def test_limits_are_checked() -> None:
     with pytest.raises(CmpLimitError):
         CmpLimitConfig(max_offset=-0.1)
+    with pytest.raises(CmpLimitError):
+        CmpLimitConfig(momentum=True, momentum_time=0.0)
+
+
+MOMENTUM = CmpLimitConfig(max_offset=1.0, dcm_gain=1.0, momentum=True, momentum_time=0.3, dcm_margin=0.02)
+
+
+def _cmp_x(out) -> float:  # noqa: ANN001
+    return float(COM[0] - COM[2] * out.wrench[0] / out.wrench[2])
+
+
+def test_giving_the_angular_momentum_back_over_T_shifts_the_dcm_by_beta_l() -> None:
+    """The closed form behind ``eta = xi + beta l``, against integration: with the CMP-CoP offset
+    ``-(l / T) exp(-s / T)`` (the angular momentum ``l`` given back over T) the DCM that starts ``beta l``
+    inside the CoP comes to rest on it, and one that starts 5 mm off does not."""
+    from scipy.integrate import solve_ivp
+
+    omega, big_t, ell, p = np.sqrt(G / COM[2]), 0.3, 0.02, 0.07
+    beta = omega / (1.0 + omega * big_t)
+
+    def final(xi0: float) -> float:
+        rhs = lambda s, xi: omega * (xi - (p - (ell / big_t) * np.exp(-s / big_t)))  # noqa: E731
+        return float(solve_ivp(rhs, (0.0, 3.0), [xi0], rtol=1e-10, atol=1e-12).y[0, -1])
+
+    assert final(p - beta * ell) == pytest.approx(p, abs=1e-4)
+    assert abs(final(p - beta * ell + 0.005) - p) > 0.1
+
+
+def test_with_the_angular_momentum_the_cmp_makes_eta_converge_to_its_target() -> None:
+    """DCM 1 cm beyond the front edge with forward angular momentum (the trunk still pitching on): the CMP
+    goes where ``eta' = omega xi - beta p - (omega - beta) r`` equals ``-omega kappa (eta - t)``, ``t`` the
+    target 2 cm inside the edge (the reference DCM, at 0, is further in); that CMP lies beyond the one the DCM
+    alone asks (the debt of the angular momentum)."""
+    omega = np.sqrt(G / COM[2])
+    xi = RANGES[0][1] + 0.01
+    vel = np.array([(xi - COM[0]) * omega, 0.0, 0.0])
+    w = _wrench(-300.0, -30.0)
+    momentum = np.array([0.0, 8.0, 0.0])  # kg m^2/s about +y: the trunk pitching forward
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, MOMENTUM, momentum)
+    beta = omega / (1.0 + omega * MOMENTUM.momentum_time)
+    eta = xi + beta * momentum[1] / w[2]
+    assert out.momentum_dcm[0] == pytest.approx(eta)
+    r, p = _cmp_x(out), out.cop[0]
+    assert p == RANGES[0][1]
+    target = RANGES[0][1] - MOMENTUM.dcm_margin
+    assert omega * xi - beta * p - (omega - beta) * r == pytest.approx(-omega * MOMENTUM.dcm_gain * (eta - target))
+    alone = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, MOMENTUM, np.zeros(3))
+    assert r > _cmp_x(alone) > p
+    assert out.wrench[4] == pytest.approx(w[2] * (r - p))  # tau_y = f_z (r - p)
+
+
+def test_with_the_angular_momentum_inside_the_edge_the_trunk_may_give_it_back() -> None:
+    """DCM 3 cm inside the edge, the trunk pitching forward and its spring asking the moment back (the CoP
+    that needs lies beyond the toes): the DCM alone pins the CMP on the CoP (no moment at all, the rule
+    without the angular momentum); with it, the moment may be negative as far as ``eta`` still converges to
+    its target, and the CMP goes behind the CoP."""
+    omega = np.sqrt(G / COM[2])
+    xi = RANGES[0][1] - 0.03
+    vel = np.array([(xi - COM[0]) * omega, 0.0, 0.0])
+    w = _wrench(-300.0, -150.0)  # the spring asks 150 N m back
+    momentum = np.array([0.0, 4.0, 0.0])
+    old = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=1.0), momentum)
+    assert _cmp_x(old) == pytest.approx(RANGES[0][1]) and old.wrench[4] == pytest.approx(0.0, abs=1e-9)
+    out = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, MOMENTUM, momentum)
+    assert w[4] < out.wrench[4] < 0.0  # part of the spring's moment, not all of it
+
+
+def test_with_the_angular_momentum_max_offset_bounds_the_moment_itself() -> None:
+    """The spring asks 400 N m back (the CMP 0.45 m behind the CoP) with the DCM beyond the edge: the old
+    rule bounds the deviation from that moment, so the CMP stays 0.25 m behind the CoP and the DCM runs out;
+    with the angular momentum the moment is bounded (|r - p| <= max_offset) and the CMP is ahead of the CoP."""
+    omega = np.sqrt(G / COM[2])
+    vel = np.array([(RANGES[0][1] + 0.01 - COM[0]) * omega, 0.0, 0.0])
+    w = _wrench(-300.0, -400.0)
+    old = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, CmpLimitConfig(max_offset=0.2), np.zeros(3))
+    assert _cmp_x(old) - old.cop[0] == pytest.approx(-400.0 / w[2] + 0.2)
+    new = limit_com_wrench(w, COM, vel, np.zeros(2), RANGES, 0.0, replace(MOMENTUM, max_offset=0.2), np.zeros(3))
+    assert 0.0 < _cmp_x(new) - new.cop[0] <= 0.2 + 1e-12
 
 
 def test_the_qp_reproduces_the_limited_wrench_but_not_the_desired_one(talos: RobotModel) -> None:

@@ -11,11 +11,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from upright.control.balance import BalanceController, foot_contacts
+from upright.control import dcm
+from upright.control.balance import BalanceController, foot_contacts, quintic
 from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.model import RobotModel
+from upright.posture import PostureTargets, solve_posture
 from upright.run import simulate
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
@@ -111,3 +113,98 @@ def test_after_the_wall_run_a_20_Ns_shove_is_recovered_in_every_direction(angle:
     after = log["t"] >= 3.5
     assert log["foot_tilt_deg"][after].max() < 1.0
     assert np.linalg.norm(log["com"][after][-1, :2] - log["com"][after][0, :2]) < 0.05  # back where it stood
+
+
+def _moving_start(talos: RobotModel, drop: float, margin: float, beyond: float) -> tuple[np.ndarray, np.ndarray]:
+    """Talos with its feet where they stand, its CoM ``drop`` (m) below the standing one, moving forward as a
+    whole so that its DCM lies ``beyond`` (m) the front edge of the CoP range its soles' ``margin`` leaves."""
+    standing = talos.standing_configuration()
+    soles = {s.name: talos.frame_placement(standing, s.name) for s in talos.spec.soles}
+    com = talos.com(standing) - np.array([0.0, 0.0, drop])
+    q0 = solve_posture(talos, PostureTargets(soles=soles, com=com, com_axes=(0, 1, 2)), standing).q
+    c0 = talos.com(q0)
+    ground = float(np.mean([p.translation[2] for p in soles.values()]))
+    edge = float(np.mean([p.translation[0] for p in soles.values()])) + talos.spec.soles[0].x_range[1] - margin
+    v0 = np.zeros(talos.nv)
+    v0[0] = (edge + beyond - c0[0]) * math.sqrt(9.81 / (c0[2] - ground))  # the base's, and so every link's
+    return q0, v0
+
+
+def _rising(talos: RobotModel, q0: np.ndarray, v0: np.ndarray):  # noqa: ANN202
+    """The rise of `StandUp` from (q0, v0): per axis the CoM of (15)'s linear-VRP plan from the DCM toward the
+    standing CoM (over the switch horizon of 0.15 s), the joints from q0 to the standing pose over 1 s."""
+    standing = talos.standing_configuration()
+    c0 = talos.com(q0)
+    b = math.sqrt(c0[2] / 9.81)
+    xi0 = c0 + b * v0[:3]
+    final = (0.0, 0.0, float(talos.com(standing)[2]))
+    a = dcm.alpha(0.15, b)
+    plans = [
+        dcm.LinearVrpPlan(float(xi0[k]), (float(xi0[k]) - (1 - a) * final[k]) / a, final[k], 0.15, b) for k in range(3)
+    ]
+    state = {"t": 0.0, "com": c0.copy(), "vel": v0[:3].copy(), "acc": np.zeros(3)}
+    dq = standing[7:] - q0[7:]
+
+    def reference(t: float) -> WbcReference:
+        if t > state["t"]:
+            for k, plan in enumerate(plans):
+                state["com"][k], state["vel"][k], state["acc"][k] = plan.com_step(
+                    float(state["com"][k]), state["t"], t - state["t"]
+                )
+            state["t"] = t
+        s, ds, dds = quintic(t, 0.0, 1.0)
+        z3 = np.zeros(3)
+        return WbcReference(
+            state["com"].copy(), state["vel"].copy(), state["acc"].copy(), np.eye(3), z3, z3,
+            q0[7:] + s * dq, ds * dq, dds * dq,
+        )  # fmt: skip
+
+    return reference
+
+
+def _recovers(talos: RobotModel, drop: float, margin: float, beyond: float, momentum: bool) -> tuple[bool, float]:
+    """Whether Talos started by `_moving_start` stands still again on its feet alone, flat, within 3 s (and
+    the soles' largest height change, m): standing still (``drop`` 0, a held reference) or rising."""
+    q0, v0 = _moving_start(talos, drop, margin, beyond)
+    sim = Simulator(talos, FloorScene())
+    sim.reset(q0, v0)
+    wbc = PassivityWbc(talos)
+    for c in foot_contacts(talos, 0.8, SurfaceContactConfig(cop_margin=margin)):
+        wbc.add_contact(c)
+    wbc.set_cmp_limit(CmpLimitConfig(momentum=momentum))
+    standing = talos.standing_configuration()
+    held = lambda t: WbcReference.hold(talos.com(standing), np.eye(3), standing[7:])  # noqa: E731
+    log = simulate(sim, talos, BalanceController(wbc, held if drop == 0.0 else _rising(talos, q0, v0)), 3.0)
+    feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
+    touched = {b for row in log.contact_bodies for b in row.split(",") if b}
+    sole_z = np.array([talos.frame_placement(q, s.name).translation[2] for q in log.q[::20] for s in talos.spec.soles])
+    home = talos.com(standing)
+    still = np.linalg.norm(log.com[-1] - home) < 0.02 and np.linalg.norm(log.com[-200] - log.com[-1]) < 0.005
+    return bool(touched == feet and still), float(np.ptp(sole_z))
+
+
+@pytest.mark.parametrize("momentum", [True, False])
+def test_standing_talos_with_its_dcm_1_cm_beyond_the_usable_edge_recovers_with_the_angular_momentum(
+    talos: RobotModel, momentum: bool
+) -> None:
+    """Issue 13: the DCM 1 cm beyond the usable toe edge (1 cm margin: at the toe itself), the robot standing.
+    With the angular momentum in the limit (`CmpLimitConfig.momentum`) the trunk takes a moment at once and
+    gives it back once the DCM is inside: it stands still again, feet flat. With the DCM alone the CMP waits on
+    the edge while the trunk keeps pitching, and it falls."""
+    recovered, lift = _recovers(talos, 0.0, 0.01, 0.01, momentum)
+    assert recovered is momentum
+    if momentum:
+        assert lift < 0.003
+
+
+@pytest.mark.parametrize(("beyond", "momentum"), [(0.01, True), (0.03, True), (0.03, False)])
+def test_a_rise_whose_dcm_starts_beyond_the_usable_edge_recovers(
+    talos: RobotModel, beyond: float, momentum: bool
+) -> None:
+    """Issue 13: the rise (from a crouch 8 cm below standing, the push's 3 cm CoP margin) with the DCM 1 cm
+    beyond the usable edge stands up, feet flat; with it 3 cm beyond (at the toe) only the limit with the
+    angular momentum brings it back, the DCM alone does not."""
+    recovered, lift = _recovers(talos, 0.08, 0.03, beyond, momentum)
+    assert recovered is momentum
+    if momentum:
+        assert lift < 0.003

@@ -563,6 +563,11 @@ class RobotModel:
         )
 
     @cached_property
+    def base_link(self) -> str:
+        """The URDF's root link: the body of the floating base."""
+        return next(f.name for f in self.model.frames if f.type == pin.FrameType.BODY and f.parentJoint == 1)
+
+    @cached_property
     def standing_inertia(self) -> float:
         """The mean principal moment (kg m^2) of the robot's composite rigid-body inertia about its CoM at the
         standing pose: the inertia that the base orientation's impedance of (5) turns."""

@@ -11,9 +11,9 @@ the scenario's ``[figures]``: the wall simulation's Figs. 6-9, the chair's 11a-b
 - ``cam``: l_c^ref and the CAM the optimizer induces, and tau_y^ref (paper Fig. 8).
 - ``waist_arm``: waist pitch and the right arm's joints, commanded and measured (paper Fig. 9).
 - ``balance.png``, only when the standing balance (``strategy.cmp_limit``) changed the CoM wrench: around the
-  ticks where it did, the DCM and the CoPs along x (the one the commanded wrench needs, the limited one on the
-  usable edge), the CoM force along x (commanded, given to the QP, delivered) and the base pitch. No paper
-  figure: beyond the paper.
+  ticks where it did, the DCM (the true one, and the one the limit protects) and the CoPs along x (the one the
+  commanded wrench needs, the limited one on the usable edge), the CoM force along x (commanded, given to the
+  QP, delivered) and the base pitch. No paper figure: beyond the paper.
 """
 
 from __future__ import annotations
@@ -185,6 +185,14 @@ def _balance_plot(log: dict[str, np.ndarray], metrics: Metrics, out: Path) -> Pa
     pitch = np.degrees([pin.rpy.matrixToRpy(pin.Quaternion(r[6], r[3], r[4], r[5]).matrix())[1] for r in log["q"]])
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     axes[0].plot(t[mask], log["dcm"][mask, 0], color="tab:green", label="DCM")
+    if "dcm_momentum" in log:  # NaN where the limit was off
+        axes[0].plot(
+            t[mask],
+            log["dcm_momentum"][mask, 0],
+            color="tab:green",
+            ls=":",
+            label="the limit's DCM (with strategy.cmp_momentum: the angular momentum given back)",
+        )
     axes[0].plot(t[mask], log["cop_needed"][mask, 0], color="tab:blue", lw=0.9, label="CoP the commanded wrench needs")
     axes[0].plot(t[mask], log["cop_limited"][mask, 0], color="tab:red", label="CoP of the limited wrench")
     axes[0].set_ylabel("x (m)")

@@ -31,6 +31,29 @@ beyond the usable range:
 So the paper's priority (the moment above the force) holds wherever the DCM can still be brought back by the
 CoP, and the force wins only as far as the DCM needs it. ``omega = sqrt(g / h)``.
 
+**With the angular momentum** (``CmpLimitConfig.momentum``). The rule above looks at the DCM alone, but the
+moment it lets the trunk take is angular momentum the robot must give back later with a moment of the other
+sign, which puts the CMP behind the CoP and drives the DCM out again. (Talos standing, shoved 30 N s forward
+at the pelvis: the DCM reached the edge; there the CMP stayed on the CoP with no moment, the trunk kept the
+angular momentum it had taken and pitched on, and once its spring asked more than ``max_offset`` the DCM
+walked out over the toes.) Per axis, with ``l`` the angular momentum about the CoM in CMP units
+(``L_y / f_z`` along x, ``-L_x / f_z`` along y, so that ``l' = r - p``):
+
+- the *DCM with the angular momentum given back* is ``eta = xi + beta l``, ``beta = omega / (1 + omega T)``:
+  giving ``l`` back with a moment that decays over ``T`` (``momentum_time``), ``r - p = -(l / T) exp(-s / T)``,
+  shifts the DCM of ``xi' = omega (xi - r)`` by ``beta l``;
+- the CMP must make it converge, ``eta' = -omega kappa (eta - t)``, hence (``eta' = omega xi - beta p -
+  (omega - beta) r``) ``r_need = (omega xi - beta p + omega kappa (eta - t)) / (omega - beta)``, which is
+  ``xi + kappa (xi - t)`` when ``l = 0``; the target ``t`` is the reference DCM, but no further inside than
+  ``dcm_margin`` from the edge. So with the DCM beyond the edge the trunk takes a moment early and hard (a
+  capture with a flywheel), and with it inside, the trunk's spring may give the momentum back as far as
+  ``eta`` keeps converging;
+- ``max_offset`` bounds the moment itself, ``|r - p| <= max_offset`` (what the hips can give), not its
+  deviation from the desired one: a trunk spring that asks a large moment back no longer takes the DCM out.
+
+`upright.capture` computes what this competes with: the least trunk excursion with which a linear inverted
+pendulum with a flywheel recovers a shove at all.
+
 The result has its CoP inside the range, so the QP reproduces it (the friction and torque rows permitting).
 The range is the axis-aligned box of the soles' corners, each sole shrunk by its CoP margin: the support
 polygon of two feet side by side (it over-approximates the polygon's corners when one foot is ahead of the
@@ -58,18 +81,27 @@ class CmpLimitError(UprightError):
 @dataclass(frozen=True)
 class CmpLimitConfig:
     """Attributes:
-    max_offset: largest deviation of the moment from the desired one, as a CMP-CoP offset (m) per axis.
+    max_offset: largest deviation of the moment from the desired one, as a CMP-CoP offset (m) per axis; with
+        ``momentum``, the largest CMP-CoP offset itself.
     dcm_gain: kappa, the DCM convergence the force must keep: xi' = -omega kappa (xi - xi_ref).
     min_normal_force: below this total normal force (N) the wrench is left as it is (no CoP is defined).
+    momentum: the rule with the angular momentum of the module docstring (False: the DCM alone).
+    momentum_time: T (s), over which the angular momentum is taken to be given back (with ``momentum``).
+    dcm_margin: how far inside the usable edge (m) the DCM's target lies at most (with ``momentum``).
     """
 
     max_offset: float = 0.2
     dcm_gain: float = 1.0
     min_normal_force: float = 50.0
+    momentum: bool = False
+    momentum_time: float = 0.3
+    dcm_margin: float = 0.04
 
     def __post_init__(self) -> None:
         if self.max_offset < 0.0 or self.dcm_gain < 0.0 or self.min_normal_force <= 0.0:
             raise CmpLimitError("max_offset and dcm_gain must be >= 0, min_normal_force > 0")
+        if self.momentum_time <= 0.0 or self.dcm_margin < 0.0:
+            raise CmpLimitError("momentum_time must be > 0 and dcm_margin >= 0")
 
 
 @dataclass(frozen=True)
@@ -83,6 +115,8 @@ class CmpLimit:
         cmp_offset: the moment's deviation as a CMP shift (m, per axis): ``(r - r_keep)``, 0 where the
             desired moment was kept.
         dcm: the DCM (x, y) the limit saw.
+        momentum_dcm: ``eta``, the DCM with the angular momentum given back (x, y); the DCM itself without
+            ``CmpLimitConfig.momentum``.
     """
 
     wrench: np.ndarray
@@ -90,6 +124,7 @@ class CmpLimit:
     cop: np.ndarray
     cmp_offset: np.ndarray
     dcm: np.ndarray
+    momentum_dcm: np.ndarray
 
     @property
     def active(self) -> bool:
@@ -150,9 +185,11 @@ def limit_com_wrench(
     ranges: tuple[tuple[float, float], tuple[float, float]],
     ground_z: float,
     config: CmpLimitConfig,
+    angular_momentum: np.ndarray | None = None,
 ) -> CmpLimit:
     """The wrench of the module docstring, from a desired CoM wrench ``(f, tau)`` (6, world), the CoM and its
-    velocity (world) and the reference DCM ``xi_ref`` (x, y). In scalar arithmetic: two axes of a few numbers."""
+    velocity (world), the reference DCM ``xi_ref`` (x, y) and, for ``config.momentum``, the angular momentum
+    about the CoM (3, world, kg m^2/s; None: zero). In scalar arithmetic: two axes of a few numbers."""
     fx, fy, fz, tx, ty, _ = wrench.tolist()
     cx, cy, cz = com.tolist()
     h = cz - ground_z
@@ -164,13 +201,19 @@ def limit_com_wrench(
         xi = (cx, cy)
     if fz < config.min_normal_force or h <= 0.0:
         nan = np.full(2, np.nan)
-        return CmpLimit(wrench.copy(), nan, nan, np.zeros(2), np.array(xi))
+        return CmpLimit(wrench.copy(), nan, nan, np.zeros(2), np.array(xi), np.array(xi))
+    beta, ell = 0.0, (0.0, 0.0)
+    if config.momentum:
+        beta = omega / (1.0 + omega * config.momentum_time)
+        if angular_momentum is not None:
+            ell = (float(angular_momentum[1]) / fz, -float(angular_momentum[0]) / fz)
+    eta = (xi[0] + beta * ell[0], xi[1] + beta * ell[1])
     mu = (ty, -tx)
     r_d = (cx - h * fx / fz, cy - h * fy / fz)
     needed = (r_d[0] - mu[0] / fz, r_d[1] - mu[1] / fz)
     (x0, x1), (y0, y1) = ranges
     if x0 <= needed[0] <= x1 and y0 <= needed[1] <= y1:
-        return CmpLimit(wrench.copy(), np.array(needed), np.array(needed), np.zeros(2), np.array(xi))
+        return CmpLimit(wrench.copy(), np.array(needed), np.array(needed), np.zeros(2), np.array(xi), np.array(eta))
     cop, r, offset = list(needed), list(r_d), [0.0, 0.0]
     ref = dcm_ref.tolist()
     k = config.dcm_gain
@@ -180,16 +223,23 @@ def limit_com_wrench(
         cop[a] = min(max(needed[a], lo), hi)
         side = 1.0 if needed[a] > hi else -1.0  # outward
         r_keep = cop[a] + mu[a] / fz
-        # Outward coordinates u = side * x: the CMP must reach the DCM's convergence target, or the edge when
-        # that lies beyond it; with the DCM beyond the edge, the CMP that brings it back to the edge at the
-        # same rate (the angular momentum of (20), with the gain (1 + kappa) instead of 1).
-        u_xi, u_edge = side * xi[a], side * cop[a]
-        u_need = min(u_xi + k * (u_xi - side * ref[a]), max(u_edge, u_xi + k * (u_xi - u_edge)))
-        u_a = max(side * r_keep, min(u_need, side * r_d[a]))
-        r_a = side * u_a
-        offset[a] = min(max(r_a - r_keep, -config.max_offset), config.max_offset)
+        u_xi, u_edge, u_ref = side * xi[a], side * cop[a], side * ref[a]  # outward coordinates u = side * x
+        if config.momentum:
+            u_target = max(u_ref, u_edge - config.dcm_margin)
+            u_need = (omega * u_xi - beta * u_edge + omega * k * (side * eta[a] - u_target)) / (omega - beta)
+        else:
+            # The CMP must reach the DCM's convergence target, or the edge when that lies beyond it; with the
+            # DCM beyond the edge, the CMP that brings it back to the edge at the same rate (the angular
+            # momentum of (20), with the gain (1 + kappa) instead of 1).
+            u_need = min(u_xi + k * (u_xi - u_ref), max(u_edge, u_xi + k * (u_xi - u_edge)))
+        r_a = side * max(side * r_keep, min(u_need, side * r_d[a]))
+        if config.momentum:
+            r_a = min(max(r_a, cop[a] - config.max_offset), cop[a] + config.max_offset)
+            offset[a] = r_a - r_keep
+        else:
+            offset[a] = min(max(r_a - r_keep, -config.max_offset), config.max_offset)
         r[a] = r_keep + offset[a]
     out = wrench.copy()
     out[0], out[1] = (cx - r[0]) * fz / h, (cy - r[1]) * fz / h
     out[4], out[3] = (r[0] - cop[0]) * fz, -((r[1] - cop[1]) * fz)
-    return CmpLimit(out, np.array(needed), np.array(cop), np.array(offset), np.array(xi))
+    return CmpLimit(out, np.array(needed), np.array(cop), np.array(offset), np.array(xi), np.array(eta))

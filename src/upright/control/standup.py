@@ -97,6 +97,8 @@ SIZE_SCALED = {
     "max_height_gain": (0.02, 1.0),
     "min_height_drop": (0.06, 1.0),
     "cmp_max_offset": (CmpLimitConfig.max_offset, 1.0),
+    "cmp_momentum_time": (CmpLimitConfig.momentum_time, 0.5),
+    "cmp_dcm_margin": (CmpLimitConfig.dcm_margin, 1.0),
 }
 
 
@@ -141,6 +143,13 @@ class StandUpConfig:
         cmp_max_offset: how far beyond the CoP (m) that limit may move the CMP when the moment gives way (0.2
             at Talos's size).
         cmp_dcm_gain: kappa, the DCM convergence that limit protects.
+        cmp_momentum: that limit with the angular momentum (`upright.control.cmp`, ``CmpLimitConfig.momentum``):
+            the DCM it protects is the one the robot has once the trunk has given its angular momentum back,
+            and ``cmp_max_offset`` bounds the moment itself; false: the DCM alone.
+        cmp_momentum_time: over how long (s) that angular momentum is taken to be given back (0.3 at Talos's
+            size).
+        cmp_dcm_margin: how far inside the usable CoP edge (m) the DCM's target lies at most (0.04 at Talos's
+            size).
         standing_cop_margin: the feet's CoP margin (m) from the moment the robot has settled, in place of the
             contacts' own (the standing robot's feet stay flat with the CoP nearer their edges than the push
             needs: Talos rocks onto its toes with 1 cm in the push, not when standing), beyond the paper;
@@ -175,6 +184,9 @@ class StandUpConfig:
     cmp_limit: str = "off"
     cmp_max_offset: float | None = None
     cmp_dcm_gain: float = CmpLimitConfig.dcm_gain
+    cmp_momentum: bool = CmpLimitConfig.momentum
+    cmp_momentum_time: float | None = None
+    cmp_dcm_margin: float | None = None
     standing_cop_margin: float = -1.0
     standing_cop_margin_from: str = "standing"
     use_cam: bool = True
@@ -304,7 +316,13 @@ class StandUp:
         self.min_height = height - c.sized("min_height_drop", height)
         self._settle_speed = c.sized("settle_speed", height)
         self._push_smoothing = c.sized("push_smoothing", height)
-        self._cmp_limit = CmpLimitConfig(c.sized("cmp_max_offset", height), c.cmp_dcm_gain)
+        self._cmp_limit = CmpLimitConfig(
+            c.sized("cmp_max_offset", height),
+            c.cmp_dcm_gain,
+            momentum=c.cmp_momentum,
+            momentum_time=c.sized("cmp_momentum_time", height),
+            dcm_margin=c.sized("cmp_dcm_margin", height),
+        )
         # Half the width of the two feet's support polygon along y, shrunk by x_off.
         (_, _), (y_lo, y_hi) = robot.support_box(self.x_off)
         self._switch_vrp_x: tuple[float, float] | None = None

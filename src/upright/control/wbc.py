@@ -713,7 +713,16 @@ class PassivityWbc:
         x_range, y_range, ground = support_range(np.concatenate(corners))
         h = float(terms.com[2] - ground)
         dcm_ref = reference.com[:2] + reference.com_velocity[:2] * np.sqrt(max(h, 1e-3) / GRAVITY)
-        return limit_com_wrench(desired, terms.com, terms.com_velocity, dcm_ref, (x_range, y_range), ground, config)
+        return limit_com_wrench(
+            desired,
+            terms.com,
+            terms.com_velocity,
+            dcm_ref,
+            (x_range, y_range),
+            ground,
+            config,
+            terms.centroidal_momentum[3:],
+        )
 
     def _commanded_motion(
         self, terms: ModelTerms, ref: WbcReference, cs: _ContactSet

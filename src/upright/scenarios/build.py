@@ -282,13 +282,20 @@ def scene_of(s: Scenario) -> WallScene | ChairScene:
     )
 
 
+def _push_body(robot: RobotModel, which: str) -> str:
+    """The link ``disturbance.push_body`` names: the spec's torso link, or the base (the URDF's root link)."""
+    if which == "torso":
+        return robot.spec.torso_link
+    return robot.base_link
+
+
 def build(s: Scenario) -> Built:
     scene = scene_of(s)
     robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=isinstance(scene, ChairScene))
     posture, notes = held_posture(robot, s, scene)
     d = s.disturbance
     pushes = (
-        (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=robot.spec.torso_link),)
+        (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=_push_body(robot, d.push_body)),)
         if d.push_duration > 0
         else ()
     )

@@ -31,6 +31,7 @@ from upright.sim.scene import SCENES, ChairScene, Scene, WallScene
 from upright.sim.simulator import SensorConfig
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+PUSH_BODIES = ("torso", "base")  # DisturbanceSection.push_body
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
 HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
 MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
@@ -93,11 +94,13 @@ class InitialSection:
 
 @dataclass(frozen=True)
 class DisturbanceSection:
-    """An external push on the torso: force (N, world), start (s), duration (s); none when the duration is 0."""
+    """An external push: force (N, world), start (s), duration (s), on the torso (``RobotSpec.torso_link``) or
+    the base (``push_body = "base"``, the pelvis, near the CoM), at that body's CoM; none when the duration is 0."""
 
     push_time: float = 1.0
     push_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     push_duration: float = 0.0
+    push_body: str = "torso"
 
 
 @dataclass(frozen=True)
@@ -168,6 +171,8 @@ class Scenario:
             ("strategy.seat_release_time", st.seat_release_time, 0.0, 1.0, False, False),
             ("strategy.cmp_max_offset", st.cmp_max_offset, 0.0, 1.0, False, False),
             ("strategy.cmp_dcm_gain", st.cmp_dcm_gain, 0.0, 10.0, False, False),
+            ("strategy.cmp_momentum_time", st.cmp_momentum_time, 0.0, 10.0, True, False),
+            ("strategy.cmp_dcm_margin", st.cmp_dcm_margin, 0.0, 0.2, False, False),
             ("cam.waist_gain", self.cam.waist_gain, 0.0, 1000.0, False, False),
             ("cam.arm_gain", self.cam.arm_gain, 0.0, 1000.0, False, False),
             ("cam.waist_rate_limit", self.cam.waist_rate_limit, 0.0, 100.0, True, False),
@@ -214,6 +219,10 @@ class Scenario:
             error = None if value is None else out_of_range(key, value, low, high, low_open, high_open)
             if error:
                 raise ScenarioError(f"{self.name}: {error}")
+        if d.push_body not in PUSH_BODIES:
+            raise ScenarioError(
+                f"{self.name}: disturbance.push_body must be one of {', '.join(PUSH_BODIES)}, got {d.push_body!r}"
+            )
         for f in dataclasses.fields(self.figures):
             if re.fullmatch(r"[0-9a-z]{0,8}", getattr(self.figures, f.name)) is None:
                 raise ScenarioError(

@@ -93,6 +93,7 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "cop_needed": np.array([c.cop_needed if c else (np.nan, np.nan) for c in limits]),
         "cop_limited": np.array([c.cop if c else (np.nan, np.nan) for c in limits]),
         "cmp_offset": np.array([c.cmp_offset if c else (0.0, 0.0) for c in limits]),
+        "dcm_momentum": np.array([c.momentum_dcm if c else (np.nan, np.nan) for c in limits]),
         "cam": cam,
         "cam_ref": np.array([tk.cam_ref for tk in ticks]),
         "cam_optimized": np.array([tk.cam.cam if tk.cam is not None else np.zeros(3) for tk in ticks]),
