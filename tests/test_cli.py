@@ -144,3 +144,18 @@ def test_a_directory_named_like_a_scenario_does_not_shadow_it(tmp_path: Path) ->
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "chair"
+
+
+def test_capture_prints_the_least_trunk_excursion_per_shove() -> None:
+    """`upright capture talos`: the flywheel model's numbers, then per impulse the least trunk excursion forward
+    and backward at the torso's height and through the CoM (`upright.capture`), '-' where no recovery exists."""
+    result = upright("capture", "talos", "--impulses", "10,30,60")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("talos: 90.3 kg") and "J = 7.51 kg m^2" in lines[0]
+    rows = {float(line.split()[0]): line.split()[1:] for line in lines[4:]}
+    assert set(rows) == {10.0, 30.0, 60.0}
+    assert all(float(x) < 1.0 for x in rows[10.0])  # a light shove: hardly any trunk
+    at_torso, through_com = float(rows[30.0][0]), float(rows[30.0][2])
+    assert at_torso > 30.0 > through_com  # the shove's own angular momentum costs tens of degrees
+    assert rows[60.0] == ["-", "-", "-", "-"]  # beyond any recovery without a step

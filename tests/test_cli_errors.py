@@ -79,6 +79,12 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("export under a file", lambda t: ["export-mjcf", "wall", "-o", str(_file(t, "afile") / "s.xml")],
      "is a file, not a directory"),
     ("unknown scenario name", lambda t: ["run", "wal"], "a file needs a / or .toml"),
+    ("unknown push body", lambda t: ["run", "wall", "--set", 'disturbance.push_body="head"'],
+     "disturbance.push_body must be one of torso, base, got 'head'"),
+    ("capture: unknown robot", lambda t: ["capture", "nao"], "unknown robot 'nao'"),
+    ("capture: bad impulses", lambda t: ["capture", "talos", "--impulses", "3,x"],
+     "--impulses must be numbers separated by commas"),
+    ("capture: negative impulse", lambda t: ["capture", "talos", "--impulses", "-3"], "--impulses must be > 0"),
 ]  # fmt: skip
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import typing
@@ -54,6 +55,24 @@ def _parser() -> argparse.ArgumentParser:
         "check-robot", help="check a robot's spec: models agree, frames, standing 5 s, wall leans at rest"
     )
     check.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
+    capture = sub.add_parser(
+        "capture",
+        help="the least trunk excursion with which a robot could recover shoves without a step (a bound)",
+    )
+    capture.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
+    capture.add_argument(
+        "--impulses", default="10,15,20,25,30,35,40", metavar="N_S,...", help="shoves to try (N s, comma-separated)"
+    )
+    capture.add_argument(
+        "--cop-margin", type=float, default=0.01, metavar="M", help="the soles' CoP margin (m; default: 0.01)"
+    )
+    capture.add_argument(
+        "--lever",
+        type=float,
+        default=None,
+        metavar="M",
+        help="height of the shove above the CoM (m; default: the torso link's CoM, where scenario pushes act)",
+    )
     export = sub.add_parser(
         "export-mjcf",
         help="write a scenario's simulated robot and scene, at its starting posture, as an MJCF file",
@@ -290,6 +309,45 @@ def _cmd_robots() -> int:
     return 0
 
 
+def _cmd_capture(args: argparse.Namespace) -> int:
+    """Print `upright.capture`'s least trunk excursion per shove, forward and backward, at the lever and
+    through the CoM."""
+    from upright.capture import CaptureError, least_trunk_excursion, push_lever, robot_flywheel
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+
+    try:
+        impulses = [float(x) for x in args.impulses.split(",")]
+    except ValueError:
+        raise CaptureError(f"--impulses must be numbers separated by commas, got {args.impulses!r}") from None
+    if not impulses or min(impulses) <= 0.0 or not 0.0 <= args.cop_margin < 0.05:
+        raise CaptureError("--impulses must be > 0 N s and --cop-margin within [0, 0.05) m")
+    robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
+    model = robot_flywheel(robot, args.cop_margin)
+    lever = push_lever(robot) if args.lever is None else args.lever
+    lo, hi = model.cop_range
+    print(
+        f"{args.name}: {model.mass:.1f} kg, CoM {model.height:.3f} m above the soles, J = {model.inertia:.2f} kg m^2 "
+        f"(the trunk about the hips), CoP {lo:+.3f} to {hi:+.3f} m, the hips' pitch {model.max_moment:.0f} N m"
+    )
+    print(
+        "least trunk excursion (deg) that recovers the shove without a step; '-': none within 90 deg "
+        "(upright.capture)"
+    )
+    print(f"  impulse    {lever:.2f} m above the CoM     through the CoM")
+    print("  (N s)      forward   backward          forward   backward")
+
+    def cell(impulse: float, arm: float, sign: float) -> str:
+        xi0, l0 = model.shove(impulse, arm)
+        rec = least_trunk_excursion(model, sign * xi0, sign * l0)
+        return f"{math.degrees(rec.peak_angle):7.1f}" if rec.feasible else "      -"
+
+    for impulse in impulses:
+        row = [cell(impulse, arm, sign) for arm in (lever, 0.0) for sign in (1.0, -1.0)]
+        print(f"  {impulse:6.1f}    {row[0]}   {row[1]}          {row[2]}   {row[3]}")
+    return 0
+
+
 def _cmd_check_robot(args: argparse.Namespace) -> int:
     """Print each check of `upright.check_robot` as it is done; exit 1 when one fails."""
     from upright.check_robot import Check, check_robot
@@ -457,6 +515,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_robots()
         if args.command == "check-robot":
             return _cmd_check_robot(args)
+        if args.command == "capture":
+            return _cmd_capture(args)
         if args.command == "replay":
             return _cmd_replay(args)
         if args.command == "export-mjcf":
