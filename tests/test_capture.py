@@ -15,6 +15,7 @@ from scipy.integrate import solve_ivp
 from upright.capture import (
     CaptureError,
     Flywheel,
+    _joint_of,
     hip_pitch_joints,
     least_trunk_excursion,
     robot_flywheel,
@@ -85,7 +86,7 @@ def test_talos_s_flywheel_is_the_angular_momentum_mujoco_measures(talos: RobotMo
     it the trunk turns about Talos's hip pitch joints and the feet do not move."""
     flywheel = robot_flywheel(talos, 0.01)
     q = talos.standing_configuration()
-    hips = [talos.model.names[_joint(talos, i)] for i, _ in hip_pitch_joints(talos, q)]
+    hips = [talos.model.names[_joint_of(talos.model, i)] for i, _ in hip_pitch_joints(talos, q)]
     assert hips == ["leg_left_3_joint", "leg_right_3_joint"]
     v = trunk_turn(talos, q)
     sim = Simulator(talos, FloorScene())
@@ -100,7 +101,3 @@ def test_talos_s_flywheel_is_the_angular_momentum_mujoco_measures(talos: RobotMo
         assert np.linalg.norm(pin.getFrameVelocity(talos.model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector) < 1e-9
     assert flywheel.cop_range == pytest.approx((-0.103, 0.090), abs=1e-3)
     assert flywheel.max_moment == pytest.approx(0.75 * 2 * 160.0)
-
-
-def _joint(robot: RobotModel, velocity_index: int) -> int:
-    return next(j for j in range(1, robot.model.njoints) if robot.model.joints[j].idx_v == velocity_index)

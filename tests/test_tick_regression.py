@@ -24,7 +24,11 @@ DATA = Path(__file__).parent / "data"
 # wall limits the CoM wrench and has the standing CoP margin from the switch on, and the limit of all three takes
 # the angular momentum into account.
 RECORDED_WITH = {
-    "wall": ["strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing", "strategy.cmp_momentum=false"],
+    "wall": [
+        "strategy.cmp_limit=standing",
+        "strategy.standing_cop_margin_from=standing",
+        "strategy.cmp_momentum=false",
+    ],
     "chair": ["cam.weight=-1", "cam.arms=true", "strategy.cmp_momentum=false"],
     "wall-50n": ["strategy.cmp_momentum=false"],
 }

@@ -331,8 +331,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         f"(the trunk about the hips), CoP {lo:+.3f} to {hi:+.3f} m, the hips' pitch {model.max_moment:.0f} N m"
     )
     print(
-        "least trunk excursion (deg) that recovers the shove without a step; '-': none within 90 deg "
-        "(upright.capture)"
+        "least trunk excursion (deg) that recovers the shove without a step; '-': none within 90 deg (upright.capture)"
     )
     print(f"  impulse    {lever:.2f} m above the CoM     through the CoM")
     print("  (N s)      forward   backward          forward   backward")
