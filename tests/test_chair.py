@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from upright.scenarios import ScenarioError, load_scenario
-from upright.scenarios.build import MIN_SEAT_OVERLAP, build
+from upright.scenarios.build import EDGE_CONTACT_LENGTH, MIN_SEAT_OVERLAP, build
 from upright.scenarios.config import InfeasibleStart
 from upright.scenarios.run import run_scenario
 
@@ -70,12 +70,18 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
             r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)",
         ),
         ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
-        # The sitting posture's arms are at their limits already: a higher seat cannot be reached, and the
-        # refusal names the joints that the solver left at their limits (which of the arms' joints depends on
-        # the floating-point path of the solver: arm_left_1 on one machine, arm_left_4 and arm_right_1 on another).
+        # CoM 0.30 m behind the feet on a 0.39 m seat: flat thighs leave the feet above the floor, and perched on
+        # the seat's front edge the trunk leans back so far that its torques cannot hold it; the refusal gives both.
         (
-            "scene.seat_height=0.36",
-            r"no sitting posture .* misses its target by .*at their joint limits: .*arm_(left|right)_\d_joint",
+            "initial.com_x=-0.30 scene.seat_height=0.39",
+            r"no sitting posture on a seat 0.39 m high .* misses its target by .*; with the thighs perched on the "
+            r"seat's front edge: the initial posture .* cannot be held at rest: it exceeds the torque limit",
+        ),
+        # the paper's flat sitting only: a seat too high for it is refused, nothing perched
+        (
+            "scene.seat_height=0.42 initial.perch=false",
+            r"no sitting posture on a seat 0.42 m high with .* misses its target by [\d.]+ mm \(the hands were also "
+            r"tried at [^;]* along the armrests\)$",
         ),
     ],
 )
@@ -104,10 +110,10 @@ def test_a_hand_placement_that_cannot_hold_moves_along_the_armrests(monkeypatch)
 
     original = build_module._posture
 
-    def refuse_at_default(robot, s, scene, hand_x):
+    def refuse_at_default(robot, s, scene, hand_x, perch_at=None):
         if abs(hand_x - (s.initial.com_x + s.initial.hand_x)) < 1e-9:  # beside the hips, the scenario's
             raise InfeasibleStart("chair: refused here on purpose")
-        return original(robot, s, scene, hand_x)
+        return original(robot, s, scene, hand_x, perch_at)
 
     monkeypatch.setattr(build_module, "_posture", refuse_at_default)
     built = build(load_scenario("chair", ["run.duration=0.05"]))
@@ -176,3 +182,66 @@ def test_g1_sits_on_its_pelvis_symmetric_and_clear(hand_x: float) -> None:
         names = {m.geom(c.geom1).name, m.geom(c.geom2).name}
         assert names & ENV_GEOMS and names - ENV_GEOMS <= allowed, names
         assert c.dist > -1e-3, names
+
+
+@pytest.fixture(scope="module")
+def perched():
+    """Talos on a 0.42 m seat, 8 cm above the highest its feet reach the floor from with the thighs flat."""
+    return build(load_scenario("chair", ["scene.seat_height=0.42"]))
+
+
+def test_on_a_seat_too_high_for_flat_thighs_they_rest_on_its_front_edge(perched) -> None:
+    """The run says why the thighs perch; each thigh's contact rectangle (the WBC's CoP range) is the line across
+    it on the seat's front edge; and in MuJoCo, held by the WBC's torques for 0.09 s (before the push), each
+    thigh touches the seat at that edge only, pushed along its contact frame's normal (not the seat's), with the
+    force the wrench QP planned for it (within 10 %, in the sagittal plane)."""
+    built = perched
+    robot, sim, controller, chair = built.robot, built.sim, built.controller, built.sim.scene
+    assert len(built.notes) >= 1 and built.notes[0].startswith("thighs perched on the seat's front edge, sloping")
+    for spec in robot.spec.seat:
+        cut = controller.wbc.contacts[spec.name].sole
+        assert cut.x_range[1] - cut.x_range[0] == pytest.approx(EDGE_CONTACT_LENGTH) and cut.y_range == spec.y_range
+        placement = robot.frame_placement(built.q0, spec.name)
+        centre = placement * np.array([0.5 * (cut.x_range[0] + cut.x_range[1]), 0.0, 0.0])
+        np.testing.assert_allclose(centre[[0, 2]], [chair.seat_front, chair.seat_height], atol=1e-4)
+    for _ in range(int(round(0.09 / sim.control_dt))):
+        measured = sim.measure()
+        result = controller.command(robot.update(measured.q, measured.v), measured.t)
+        sim.step(result.tau)
+    m, d = sim.model, sim.data
+    q = sim.state.q
+    touching = {}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        one, two = m.geom(c.geom1).name, m.geom(c.geom2).name
+        if "thigh" in one + two:
+            assert {one, two} & {"seat"}, (one, two)  # a thigh touches nothing but the seat
+            # MuJoCo's normal points from geom1 to geom2: into the thigh when the seat is geom1
+            touching.setdefault(two if one == "seat" else one, []).append(
+                (c.pos, c.frame[:3] * (1 if one == "seat" else -1))
+            )
+    assert set(touching) == {spec.name for spec in robot.spec.seat}
+    for spec in robot.spec.seat:
+        normal = robot.frame_placement(q, spec.name).rotation[:, 2]
+        assert np.degrees(np.arccos(normal[2])) > 10.0  # the thigh slopes: its normal is not the seat's
+        for pos, push in touching[spec.name]:
+            np.testing.assert_allclose(pos[[0, 2]], [chair.seat_front, chair.seat_height], atol=2e-3)
+            assert push @ normal > np.cos(np.radians(1.0))
+        body = sim.body_of_contact(spec.name)
+        delivered = next(c.force for c in sim.contacts() if c.body == body)
+        planned = result.qp.wrenches[spec.name][:3]
+        # in the sagittal plane; across it the feet and thighs share an internal squeeze that no wrench fixes
+        sagittal = [0, 2]
+        assert np.linalg.norm((delivered - planned)[sagittal]) < 0.1 * np.linalg.norm(planned), (delivered, planned)
+
+
+def test_from_the_seat_s_front_edge_talos_stands_up(tmp_path) -> None:
+    """The perched start of the 0.42 m seat pushes, leaves the seat and the armrests at the switch and stands
+    up with the feet flat (the thighs' line contact carries it until seat-off, as the flat thighs do)."""
+    scenario = load_scenario("chair", ["scene.seat_height=0.42", "run.duration=2.0"])
+    result = run_scenario(scenario, tmp_path, video=False, plots=False)
+    m = result.metrics
+    assert m.success and not m.fall, m.failure_reason
+    assert m.events.switch is not None and m.events.seat_off == m.events.switch
+    assert m.max_foot_tilt_deg < 3.0
+    np.testing.assert_allclose(m.final_com[:2], 0.0, atol=0.02)

@@ -3,10 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from upright.model import RobotModel
-from upright.posture import PostureError, SeatPlane, chair_sit_posture, wall_lean_posture
+from upright.posture import (
+    PostureError,
+    PostureSolution,
+    PostureTargets,
+    SeatEdge,
+    SeatPlane,
+    _hard_tasks,
+    chair_sit_posture,
+    wall_lean_posture,
+)
 
 
 def _check_lean(talos: RobotModel, wall: float, height: float, com_x: float) -> None:
@@ -44,13 +54,25 @@ def test_unreachable_wall_is_refused_with_the_task_that_fails(talos: RobotModel)
         wall_lean_posture(talos, wall_distance=2.5, hand_height=1.1, hand_spacing=0.6, com_x=0.1)
 
 
+def _sitting_q(robot: RobotModel, solution: PostureSolution, com_x: float) -> np.ndarray:
+    """The configuration of a sitting posture that converged within the joint limits, with the CoM at
+    ``com_x`` and the soles where they stand."""
+    assert solution.converged
+    q = solution.q
+    assert np.all(q[7:] >= robot.position_lower) and np.all(q[7:] <= robot.position_upper)
+    assert robot.com(q)[0] == pytest.approx(com_x, abs=1e-6)
+    q0 = robot.standing_configuration()
+    for sole in robot.spec.soles:
+        np.testing.assert_allclose(
+            robot.frame_placement(q, sole.name).homogeneous, robot.frame_placement(q0, sole.name).homogeneous, atol=1e-6
+        )
+    return q
+
+
 def test_chair_sit_puts_the_thighs_flat_on_the_seat_and_the_forearms_vertical(talos_sitting: RobotModel) -> None:
     hands = (np.array([-0.2, 0.36, 0.62]), np.array([-0.2, -0.36, 0.62]))
     solution = chair_sit_posture(talos_sitting, seat_height=0.34, com_x=-0.18, hand_positions=hands)
-    assert solution.converged
-    q = solution.q
-    assert np.all(q[7:] >= talos_sitting.position_lower) and np.all(q[7:] <= talos_sitting.position_upper)
-    assert talos_sitting.com(q)[0] == pytest.approx(-0.18, abs=1e-6)
+    q = _sitting_q(talos_sitting, solution, -0.18)
     for seat in talos_sitting.spec.seat:
         placement = talos_sitting.frame_placement(q, seat.name)
         assert placement.translation[2] == pytest.approx(0.34, abs=1e-6)
@@ -62,13 +84,6 @@ def test_chair_sit_puts_the_thighs_flat_on_the_seat_and_the_forearms_vertical(ta
         wrist = talos_sitting.frame_placement(q, hand.parent_link).translation
         np.testing.assert_allclose(wrist[:2], target[:2], atol=1e-6)  # the forearm vertical: its wrist above it
         assert wrist[2] > target[2]
-    q0 = talos_sitting.standing_configuration()
-    for sole in talos_sitting.spec.soles:
-        np.testing.assert_allclose(
-            talos_sitting.frame_placement(q, sole.name).homogeneous,
-            talos_sitting.frame_placement(q0, sole.name).homogeneous,
-            atol=1e-6,
-        )
 
 
 def test_a_seat_too_high_for_flat_thighs_is_refused(talos_sitting: RobotModel) -> None:
@@ -91,6 +106,60 @@ def test_a_tilted_seat_holds_the_thighs_on_its_plane(talos_sitting: RobotModel) 
         placement = talos_sitting.frame_placement(solution.q, seat.name)
         assert plane.normal @ placement.translation == pytest.approx(plane.offset, abs=1e-6)
         np.testing.assert_allclose(placement.rotation[:, 2], plane.normal, atol=1e-6)
+
+
+def _error_derivative_and_rows(
+    robot: RobotModel, q: np.ndarray, targets: PostureTargets, dv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(d error / d step along ``dv`` by central differences along pin.integrate, -J dv) of every hard task."""
+    frame_ids = {name: robot.model.getFrameId(name) for name in targets.perched}
+    data, h = robot.model.createData(), 1e-6
+    errors = [
+        np.concatenate(_hard_tasks(robot.model, data, pin.integrate(robot.model, q, s * h * dv), targets, frame_ids)[1])
+        for s in (1.0, -1.0)
+    ]
+    return (errors[0] - errors[1]) / (2 * h), -np.vstack(_hard_tasks(robot.model, data, q, targets, frame_ids)[0]) @ dv
+
+
+def test_the_perched_thigh_s_rows_are_the_derivatives_of_its_errors(talos_sitting: RobotModel) -> None:
+    """The rows of a thigh perched on a seat edge against central finite differences of their errors (target
+    - value, so d error = -J dv): its point on the edge line (2D) at any posture; its y axis along the edge (2D)
+    where it is along it (away from it the rows are the Gauss-Newton surrogate of every alignment task)."""
+    robot, rng = talos_sitting, np.random.default_rng(3)
+    edge = SeatEdge(x=-0.15, height=0.42, at=-0.075)
+    targets = PostureTargets(soles={}, perched={"left_thigh": edge})
+    q = pin.integrate(robot.model, robot.sitting_configuration(), 0.3 * rng.standard_normal(robot.nv))
+    hands = (np.array([-0.2, 0.36, 0.62]), np.array([-0.2, -0.36, 0.62]))
+    solved = chair_sit_posture(
+        robot, seat_height=0.42, seat_front=-0.15, com_x=-0.2, hand_positions=hands, perch_at=edge.at
+    )
+    for _ in range(5):
+        dv = rng.standard_normal(robot.nv)
+        numeric, rows = _error_derivative_and_rows(robot, q, targets, dv)
+        assert np.abs(rows[:2]).max() > 0.1
+        np.testing.assert_allclose(numeric[:2], rows[:2], atol=1e-6)
+        numeric, rows = _error_derivative_and_rows(robot, solved.q, targets, dv)
+        np.testing.assert_allclose(numeric, rows, atol=1e-6)
+
+
+def test_a_seat_too_high_for_flat_thighs_is_sat_on_at_its_front_edge(talos_sitting: RobotModel) -> None:
+    """On a 0.42 m seat (flat thighs leave the feet 30 mm above the floor) each thigh's surface touches the
+    seat's front edge line at the point asked, its y axis along the edge, sloping down toward the knee, the
+    feet where they stand and the CoM where asked."""
+    robot, height, front, at = talos_sitting, 0.42, -0.15, -0.075
+    hands = (np.array([-0.2, 0.36, 0.62]), np.array([-0.2, -0.36, 0.62]))
+    with pytest.raises(PostureError, match=r"no sitting posture on a seat 0.42 m high with .*left_foot misses"):
+        chair_sit_posture(robot, seat_height=height, seat_front=front, com_x=-0.2, hand_positions=hands)
+    solution = chair_sit_posture(
+        robot, seat_height=height, seat_front=front, com_x=-0.2, hand_positions=hands, perch_at=at
+    )
+    q = _sitting_q(robot, solution, -0.2)
+    for seat in robot.spec.seat:
+        placement = robot.frame_placement(q, seat.name)
+        point = placement * np.array([at, 0.0, 0.0])
+        np.testing.assert_allclose(point[[0, 2]], [front, height], atol=1e-6)
+        np.testing.assert_allclose(placement.rotation[:, 1], [0.0, 1.0, 0.0], atol=1e-6)
+        assert 10.0 < np.degrees(np.arcsin(-placement.rotation[2, 0])) < 45.0  # down toward the knee
 
 
 def test_a_start_with_a_body_in_the_wall_is_refused_naming_it() -> None:

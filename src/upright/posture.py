@@ -12,8 +12,9 @@ and, when joint limits make those equalities infeasible, the weighted least-squa
 ``sum_k || J_k dq - e_k ||^2 + mu ||dq||^2``. The tasks are: each foot's sole frame
 at its target placement (6D, error ``log6``), each hand's contact point at its target position (3D), the CoM
 at its target (the axes asked for), each seat surface flat on its seat (3D: the height of its frame and the
-tilt of its normal, leaving where it sits on the seat free), frames asked to point up (2D: the tilt of their z
-axis), and the joints near a reference posture (small
+tilt of its normal, leaving where it sits on the seat free) or perched on the seat's front edge (4D: a point
+of the surface on the edge line, 2D across it, and the surface's y axis along the edge, leaving the thigh's
+slope free), frames asked to point up (2D: the tilt of their z axis), and the joints near a reference posture (small
 weight, it settles the redundancy). The step is applied with ``pin.integrate`` and the loop stops when
 every hard task (feet, hands, CoM) is met to ``tolerance``. When it has not by ``iterations`` (near the arms'
 straight singularity or the shoulders' limits its exact steps grow, get clipped and cycle), a
@@ -34,6 +35,7 @@ from upright.model import RobotModel
 
 UP = np.array([0.0, 0.0, 1.0])
 _Z = UP  # a frame's own z axis, in the frame
+_Y = np.array([0.0, 1.0, 0.0])
 LIMIT_MARGIN = 0.02  # rad kept from each joint limit
 LSQ_DAMPING = 1e-4  # Levenberg-Marquardt damping of the least-squares step on dependent rows
 DAQP_DEPENDENT_ROWS = -6  # DAQP's exit flag for linearly dependent equality constraints
@@ -71,6 +73,17 @@ class SeatPlane:
 
 
 @dataclass(frozen=True)
+class SeatEdge:
+    """A seat's front edge, the line along y through (``x``, 0, ``height``) (world, m), and the point of a
+    surface perched on it that touches it: the surface frame's local (``at``, 0, 0) (m). The surface's y axis
+    lies along the edge (a line contact across the thigh); its slope is left to the rest of the posture."""
+
+    x: float
+    height: float
+    at: float
+
+
+@dataclass(frozen=True)
 class PostureTargets:
     """What the posture must satisfy (world frame, m).
 
@@ -78,6 +91,7 @@ class PostureTargets:
         soles: sole name -> placement of its sole frame.
         hands: hand name -> position of its contact point (the sphere centre).
         seated: seat surface name -> the seat plane its frame must lie on, its normal along the plane's.
+        perched: seat surface name -> the seat edge it rests on (`SeatEdge`), instead of a plane.
         vertical: frame name -> an axis of that frame (unit, in the frame) that must point straight up (e.g. a
             hand's `HandSpec.wrist_axis`: the hand pushes straight down on an armrest along its forearm).
         com: CoM target; ``com_axes`` says which of its components are imposed.
@@ -89,6 +103,7 @@ class PostureTargets:
     soles: dict[str, pin.SE3]
     hands: dict[str, np.ndarray] = field(default_factory=dict)
     seated: dict[str, SeatPlane] = field(default_factory=dict)
+    perched: dict[str, SeatEdge] = field(default_factory=dict)
     vertical: dict[str, np.ndarray] = field(default_factory=dict)
     com: np.ndarray | None = None
     com_axes: tuple[int, ...] = (0, 1)
@@ -128,7 +143,8 @@ def solve_posture(
     upper = robot.position_upper - limit_margin
     q[7:] = np.clip(q[7:], lower, upper)
     frame_ids = {
-        name: model.getFrameId(name) for name in (*targets.soles, *targets.hands, *targets.seated, *targets.vertical)
+        name: model.getFrameId(name)
+        for name in (*targets.soles, *targets.hands, *targets.seated, *targets.perched, *targets.vertical)
     }
     residuals: dict[str, float] = {}
     for it in range(1, iterations + 1):
@@ -150,7 +166,7 @@ def solve_posture(
         hess = wp * posture_jac.T @ posture_jac + damping * np.eye(robot.nv)
         grad = -wp * posture_jac.T @ errs[-1]
         step, _, exitflag, _ = daqp.solve(hess, grad, hard_jac, bu, bl, sense)
-        if exitflag != 1 and (exitflag == DAQP_DEPENDENT_ROWS or targets.seated):
+        if exitflag != 1 and (exitflag == DAQP_DEPENDENT_ROWS or targets.seated or targets.perched):
             # dependent rows (a seated thigh's against its foot's), or a seated closed chain against its limits:
             # least squares on the hard tasks, damped (exact where they are consistent; the posture's pull would
             # leave millimetres)
@@ -206,6 +222,7 @@ def _hard_tasks(
         residuals[name] = float(np.linalg.norm(err))
     aligned = {name: (_Z, plane.normal, plane.tangents()) for name, plane in targets.seated.items()}
     aligned.update({name: (axis, UP, np.eye(3)[:2]) for name, axis in targets.vertical.items()})
+    aligned.update({name: (_Y, _Y, np.eye(3)[[0, 2]]) for name in targets.perched})  # the y axis along the edge
     for name, plane in targets.seated.items():
         fid = frame_ids[name]
         err = np.array([plane.offset - plane.normal @ data.oMf[fid].translation])
@@ -214,6 +231,18 @@ def _hard_tasks(
         errs.append(err)
         weights.append(np.ones(1))
         residuals[name] = float(abs(err[0]))
+    for name, edge in targets.perched.items():
+        fid = frame_ids[name]
+        placement = data.oMf[fid]
+        lever = placement.rotation[:, 0] * edge.at  # from the frame origin to the point on the edge (world)
+        point = placement.translation + lever
+        jac = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        point_jac = jac[:3] - pin.skew(lever) @ jac[3:]  # v + w x lever
+        err = np.array([edge.x - point[0], edge.height - point[2]])
+        jacs.append(point_jac[[0, 2]])
+        errs.append(err)
+        weights.append(np.ones(2))
+        residuals[name] = float(np.linalg.norm(err))
     for name, (axis, normal, tangents) in aligned.items():
         fid = frame_ids[name]
         tilt = np.cross(data.oMf[fid].rotation @ axis, normal)  # the rotation (world) that turns its axis to normal
@@ -336,13 +365,17 @@ def chair_sit_posture(
     seat_tilt: float = 0.0,
     seat_front: float = 0.0,
     forearms_vertical: bool = True,
+    perch_at: float | None = None,
 ) -> PostureSolution:
     """Feet where they stand, the seat surfaces (`RobotSpec.seat`, the backs of the thighs) flat on a seat whose
     top is at ``seat_height`` (m) at its front edge x = ``seat_front`` (m) and tilted forward by ``seat_tilt``
     (rad, front edge lower), the CoM at x = ``com_x`` (m, world, negative: behind the feet), and the hand
     contact points at ``hand_positions`` (left, right; m, world) when given, each forearm vertical (unless
     ``forearms_vertical`` is false) so that the hand pushes straight down along it (and the wrist stays clear
-    of the armrest). Raises `PostureError` when the targets cannot be met."""
+    of the armrest). With ``perch_at`` (m) the seat surfaces are not flat on the seat but perched on its front
+    edge, each touching it at its local x = ``perch_at``, the thighs free to slope down toward the knees (a
+    seat too high for the feet to reach the floor with the thighs flat: people sit on its front edge). Raises
+    `PostureError` when the targets cannot be met."""
     if not robot.spec.seat or robot.spec.seat[0].name not in robot.contact_specs:
         raise PostureError(
             f"robot {robot.spec.name!r} cannot sit: no seat surfaces in its spec, or its model was built without them"
@@ -357,10 +390,16 @@ def chair_sit_posture(
         soles=soles,
         hands=hands,
         vertical={h.name: np.array(h.wrist_axis) for h in robot.spec.hands if h.name in hands and forearms_vertical},
-        seated={s.name: SeatPlane.tilted(seat_height, seat_tilt, seat_front) for s in robot.spec.seat},
+        seated={}
+        if perch_at is not None
+        else {s.name: SeatPlane.tilted(seat_height, seat_tilt, seat_front) for s in robot.spec.seat},
+        perched={s.name: SeatEdge(seat_front, seat_height, perch_at) for s in robot.spec.seat}
+        if perch_at is not None
+        else {},
         com=np.array([com_x, 0.0, 0.0]),
         posture=guess,
     )
+    how = "" if perch_at is None else " perched on its front edge"
     return _solved(
-        robot, targets, guess, f"no sitting posture on a seat {seat_height} m high with the CoM at x = {com_x} m"
+        robot, targets, guess, f"no sitting posture on a seat {seat_height} m high{how} with the CoM at x = {com_x} m"
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -99,14 +100,16 @@ def check_static_feasibility(robot: RobotModel, q0: np.ndarray, s: Scenario, sce
     )
 
 
-def _posture(robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, hand_x: float) -> PostureSolution:
+def _posture(
+    robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, hand_x: float, perch_at: float | None = None
+) -> PostureSolution:
     i = s.initial
     try:
         if isinstance(scene, ChairScene):
             z = scene.armrest_height + robot.spec.hands[0].radius
             y = 0.5 * scene.armrest_spacing
             hands = (np.array([hand_x, y, z]), np.array([hand_x, -y, z]))
-            return chair_sit_posture(
+            sitting = chair_sit_posture(
                 robot,
                 seat_height=scene.seat_height,
                 seat_tilt=scene.tilt,
@@ -114,7 +117,15 @@ def _posture(robot: RobotModel, s: Scenario, scene: WallScene | ChairScene, hand
                 com_x=i.com_x,
                 hand_positions=hands,
                 forearms_vertical=i.forearms_vertical,
+                perch_at=perch_at,
             )
+            slope = thigh_slope(robot, sitting.q) - scene.seat_tilt
+            if perch_at is not None and slope <= PERCH_SLOPE:  # the thighs' backs would dip into the seat
+                raise InfeasibleStart(
+                    f"{s.name}: perched on the seat's front edge the thighs slope {slope:.1f} degrees down toward the "
+                    f"knees from the seat's top, not more than {PERCH_SLOPE:g}: they would lie on the seat"
+                )
+            return sitting
         return wall_lean_posture(
             robot,
             wall_distance=scene.wall_distance,
@@ -135,7 +146,9 @@ def held_posture(
     """The initial posture, checked on the chair and held at rest (`check_static_feasibility`); and the notes
     on what it changed. On a chair whose hands cannot be reached or held at ``initial.hand_x``, the hands are
     tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
-    and over the bars); the first refusal is raised when none holds."""
+    and over the bars); when none holds with the thighs flat on the seat, the same again with the thighs
+    perched on its front edge (`perch_points`; ``initial.perch``, beyond the paper: its TORO sat flat).
+    The first refusal is raised when none holds."""
     i = s.initial
     target = armrest_hand_x(s, scene) if isinstance(scene, ChairScene) else i.hand_x
     placements = [target]
@@ -145,31 +158,46 @@ def held_posture(
         for k in range(1, steps + 1):
             placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP)
                            if back < x < front]  # fmt: skip
-    first: InfeasibleStart | None = None
-    for hand_x in placements:
-        try:
-            posture = _posture(robot, s, scene, hand_x)
-            check_static_feasibility(robot, posture.q, s, scene)  # its WBC's seat contacts refuse thighs off the seat
-        except InfeasibleStart as exc:
-            first = first or exc
-            continue
-        notes: tuple[str, ...] = ()
-        if hand_x != target:
-            notes = (
-                f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
-                f"x = {target:.2f} m ({first})",
-            )
-        elif i.hand_x_from_com and target != i.com_x + i.hand_x:
-            notes = (
-                f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.hand_x = "
-                f"{i.com_x + i.hand_x:.2f} m is beyond it",
-            )
-        return posture, notes
+    first: InfeasibleStart | None = None  # of every try: the refusal
+    perched: InfeasibleStart | None = None  # of the first perch tried
+    perches = (None, *perch_points(robot)) if isinstance(scene, ChairScene) and i.perch else (None,)
+    for perch_at in perches:
+        here: InfeasibleStart | None = None  # of this way of sitting: why the hands moved
+        for hand_x in placements:
+            try:
+                posture = _posture(robot, s, scene, hand_x, perch_at)
+                check_static_feasibility(robot, posture.q, s, scene)  # its WBC's seat contacts refuse thighs off it
+            except InfeasibleStart as exc:
+                first, here = first or exc, here or exc
+                if perch_at is not None:
+                    perched = perched or exc
+                continue
+            notes: tuple[str, ...] = ()
+            if perch_at is not None:
+                notes += (
+                    f"thighs perched on the seat's front edge, sloping {thigh_slope(robot, posture.q):.0f} degrees: "
+                    f"no posture with them flat on the seat reaches or holds the targets ({first})",
+                )
+            if hand_x != target:
+                notes += (
+                    f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
+                    f"x = {target:.2f} m ({here})",
+                )
+            elif i.hand_x_from_com and target != i.com_x + i.hand_x:
+                notes += (
+                    f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.hand_x = "
+                    f"{i.com_x + i.hand_x:.2f} m is beyond it",
+                )
+            return posture, notes
     assert first is not None
+    tried = []
     if len(placements) > 1:
-        tried = ", ".join(f"{x:.2f}" for x in placements)
-        raise InfeasibleStart(f"{first} (the hands were also tried at x = {tried} m along the armrests)")
-    raise first
+        tried.append(
+            f"the hands were also tried at x = {', '.join(f'{x:.2f}' for x in placements)} m along the armrests"
+        )
+    if perched is not None:
+        tried.append(f"with the thighs perched on the seat's front edge: {str(perched).removeprefix(f'{s.name}: ')}")
+    raise InfeasibleStart(f"{first} ({'; '.join(tried)})") if tried else first
 
 
 ARMREST_END = 0.02  # m: the hands' contact points stay this far from the armrests' ends
@@ -192,6 +220,22 @@ def _hand_range(chair: ChairScene) -> tuple[float, float]:
 
 
 MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
+PERCH_POINTS = (0.5, 0.25)  # where along a seat surface (0: its back end, 1: its front end) a perch puts the edge
+PERCH_SLOPE = 2.0  # degrees: a seat surface sloping more than this down from the seat's top rests on its edge
+EDGE_CONTACT_LENGTH = 0.004  # m: the CoP range along a thigh perched on the seat's edge (a line contact)
+
+
+def perch_points(robot: RobotModel) -> tuple[float, ...]:
+    """The local x (m) of the seat surface's point that a perched posture puts on the seat's front edge, in the
+    order they are tried (`PERCH_POINTS` along the first seat surface)."""
+    x0, x1 = robot.spec.seat[0].x_range if robot.spec.seat else (0.0, 0.0)
+    return tuple(x0 + f * (x1 - x0) for f in PERCH_POINTS)
+
+
+def thigh_slope(robot: RobotModel, q: np.ndarray) -> float:
+    """How far (degrees) the first seat surface's x axis points down from the horizontal in posture ``q``."""
+    axis = robot.frame_placement(q, robot.spec.seat[0].name).rotation[:, 0]
+    return float(np.degrees(np.arcsin(-axis[2])))
 
 
 def seat_surfaces_on_the_chair(
@@ -202,20 +246,34 @@ def seat_surfaces_on_the_chair(
     rests on the seat behind the edge only, so its contact rectangle (the CoP range of the WBC's seat contact)
     ends at the edge. Refuses a posture with a surface beyond the seat's back edge, along no horizontal line
     through the seat's front, or with less than `MIN_SEAT_OVERLAP` of its length on the seat (the controller
-    would lean on air)."""
+    would lean on air). A surface sloping down toward the front by more than `PERCH_SLOPE` from the seat's
+    top (a thigh perched on a seat too high for it to lie flat) touches the seat along its front edge only: its
+    rectangle is cut to `EDGE_CONTACT_LENGTH` across the edge, and it is refused when the edge misses it."""
     back, front = chair.seat_back, chair.seat_front
     surfaces = []
     for seat in robot.spec.seat:
         placement = robot.frame_placement(q0, seat.name)
         xs = [float((placement * np.array([x, y, 0.0]))[0]) for x, y in seat.corners]
-        surfaces.append(seat)
-        if back <= min(xs) and max(xs) <= front:
-            continue
         along, across = placement.rotation[0, :2]  # d(world x) / d(local x), d(world x) / d(local y)
         (x0, x1), (y0, y1) = seat.x_range, seat.y_range
+        reach = placement.translation[0] + max(across * y0, across * y1)  # the world x of local x = 0, worst y
+        slope = math.degrees(math.asin(-placement.rotation[2, 0])) - chair.seat_tilt
+        surfaces.append(seat)
+        if slope > PERCH_SLOPE and abs(along) > 0.5:  # perched: on the edge line only
+            edge = float((front - reach) / along)
+            if not x0 - 1e-6 <= edge <= x1 + 1e-6:  # (a perch puts the edge at a surface's end to rounding)
+                raise InfeasibleStart(
+                    f"{s.name}: the thigh {seat.name!r} slopes {slope:.0f} degrees down to the knee and the seat's "
+                    f"front edge (x = {front:g} m) misses it (x from {min(xs):.3f} to {max(xs):.3f} m)"
+                )
+            half = 0.5 * EDGE_CONTACT_LENGTH
+            edge = min(max(edge, x0 + half), x1 - half)
+            surfaces[-1] = replace(seat, x_range=(edge - half, edge + half))
+            continue
+        if back <= min(xs) and max(xs) <= front:
+            continue
         cut = x0, x1
         if back <= min(xs) and abs(along) > 0.5:  # the front edge cuts the surface across its length
-            reach = placement.translation[0] + max(across * y0, across * y1)  # the world x of local x = 0, worst y
             edge = float((front - reach) / along)
             cut = (x0, min(x1, edge)) if along > 0.0 else (max(x0, edge), x1)
         if cut[1] - cut[0] < MIN_SEAT_OVERLAP * (x1 - x0):

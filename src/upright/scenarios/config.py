@@ -71,7 +71,10 @@ class InitialSection:
     in `HAND_SEARCH_STEP` steps, nearest first (0: only there); the run says where they went.
     ``forearms_vertical``: on the armrests, each forearm points straight down to its hand (Talos's: the push
     goes along it); false leaves the forearms' direction to the posture (with vertical forearms G1's arms
-    reached no armrest 0.40-0.50 m high from a 0.28 m seat). `SCENE_KEYS` says which keys each scene reads:
+    reached no armrest 0.40-0.50 m high from a 0.28 m seat). ``perch``: on a chair where no posture with the
+    thighs (the seat surfaces) flat on the seat reaches or holds the targets (a seat too high for the feet to
+    reach the floor so), sit on its front edge with the thighs sloping down to the knees (beyond the paper,
+    whose TORO sat flat); false refuses such a start. `SCENE_KEYS` says which keys each scene reads:
     a scenario that sets one its scene does not read is refused."""
 
     SCENE_KEYS: ClassVar[dict[str, type[WallScene] | type[ChairScene]]] = {
@@ -81,6 +84,7 @@ class InitialSection:
         "hand_x_from_com": ChairScene,
         "hand_x_search": ChairScene,
         "forearms_vertical": ChairScene,
+        "perch": ChairScene,
     }
 
     com_x: float = 0.2
@@ -90,6 +94,7 @@ class InitialSection:
     hand_x_from_com: bool = False
     hand_x_search: float = 0.12
     forearms_vertical: bool = True
+    perch: bool = True
 
 
 @dataclass(frozen=True)
