@@ -71,11 +71,12 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
         ),
         ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
         # CoM 0.30 m behind the feet on a 0.39 m seat: flat thighs leave the feet above the floor, and perched on
-        # the seat's front edge the trunk leans back so far that its torques cannot hold it; the refusal gives both.
+        # the seat's front edge the trunk leans back past the fall criterion (the hands beside the hips); the
+        # refusal gives the first reason of each way of sitting.
         (
             "initial.com_x=-0.30 scene.seat_height=0.39",
             r"no sitting posture on a seat 0.39 m high .* misses its target by .*; with the thighs perched on the "
-            r"seat's front edge: the initial posture .* cannot be held at rest: it exceeds the torque limit",
+            r"seat's front edge: the posture that reaches these targets has its base tilted \d+ degrees",
         ),
         # the paper's flat sitting only: a seat too high for it is refused, nothing perched
         (

@@ -166,6 +166,7 @@ def held_posture(
         for hand_x in placements:
             try:
                 posture = _posture(robot, s, scene, hand_x, perch_at)
+                check_start_is_upright(posture.q, s)  # (another placement or perch may recline the trunk less)
                 check_static_feasibility(robot, posture.q, s, scene)  # its WBC's seat contacts refuse thighs off it
             except InfeasibleStart as exc:
                 first, here = first or exc, here or exc
@@ -220,7 +221,10 @@ def _hand_range(chair: ChairScene) -> tuple[float, float]:
 
 
 MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
-PERCH_POINTS = (0.5, 0.25)  # where along a seat surface (0: its back end, 1: its front end) a perch puts the edge
+# Along a seat surface (0: its back end, 1: its front end), where a perch puts the seat's edge, in the order
+# tried: mid-thigh, then nearer the hip, then near the surface's front end (the pelvis furthest back on the
+# seat, the trunk reclined least: the leans far behind the feet).
+PERCH_POINTS = (0.5, 0.25, 0.9)
 PERCH_SLOPE = 2.0  # degrees: a seat surface sloping more than this down from the seat's top rests on its edge
 EDGE_CONTACT_LENGTH = 0.004  # m: the CoP range along a thigh perched on the seat's edge (a line contact)
 
@@ -289,6 +293,17 @@ def seat_surfaces_on_the_chair(
 MAX_START_PENETRATION = 0.005  # m: a start with a body deeper in the scene is thrown out of it at the first step
 
 
+def check_start_is_upright(q0: np.ndarray, s: Scenario) -> None:
+    """Refuse an initial posture whose base is tilted past the fall criterion (`upright.metrics.MAX_TILT_FALL`):
+    a run would judge it fallen at its first tick."""
+    tilt = float(tilt_degrees(q0[None])[0])
+    if tilt > MAX_TILT_FALL:
+        raise InfeasibleStart(
+            f"{s.name}: the posture that reaches these targets has its base tilted {tilt:.0f} degrees (a run counts "
+            f"more than {MAX_TILT_FALL:g} as a fall); bring the hands higher or the CoM nearer the feet"
+        )
+
+
 def check_start_is_upright_and_clear(sim: Simulator, q0: np.ndarray, s: Scenario) -> None:
     """Refuse an initial posture that a run would judge fallen at its first tick: the base tilted past the
     fall criterion (`upright.metrics.MAX_TILT_FALL`), or a body other than the feet, the hands (and on a
@@ -296,12 +311,7 @@ def check_start_is_upright_and_clear(sim: Simulator, q0: np.ndarray, s: Scenario
     touch more than `MAX_START_PENETRATION` inside the scene (e.g. a pelvis whose collision box reaches below the
     thighs' seat)."""
     robot = sim.robot
-    tilt = float(tilt_degrees(q0[None])[0])
-    if tilt > MAX_TILT_FALL:
-        raise InfeasibleStart(
-            f"{s.name}: the posture that reaches these targets has its base tilted {tilt:.0f} degrees (a run counts "
-            f"more than {MAX_TILT_FALL:g} as a fall); bring the hands higher or the CoM nearer the feet"
-        )
+    check_start_is_upright(q0, s)
     allowed = {sim.body_of_contact(c.name) for c in (*robot.spec.soles, *robot.spec.hands)}
     if isinstance(sim.scene, ChairScene):
         allowed |= {sim.body_of_contact(c.name) for c in robot.spec.seat} | {sim.base_body}
