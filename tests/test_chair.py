@@ -198,7 +198,7 @@ def test_on_a_seat_too_high_for_flat_thighs_they_rest_on_its_front_edge(perched)
     force the wrench QP planned for it (within 10 %, in the sagittal plane)."""
     built = perched
     robot, sim, controller, chair = built.robot, built.sim, built.controller, built.sim.scene
-    assert len(built.notes) >= 1 and built.notes[0].startswith("thighs perched on the seat's front edge, sloping")
+    assert built.notes and built.notes[0].startswith("left_thigh and right_thigh perched on the seat's front edge")
     for spec in robot.spec.seat:
         cut = controller.wbc.contacts[spec.name].sole
         assert cut.x_range[1] - cut.x_range[0] == pytest.approx(EDGE_CONTACT_LENGTH) and cut.y_range == spec.y_range

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pinocchio as pin
 
 from upright.control.balance import foot_contacts, hand_contacts, seat_contacts
 from upright.control.standup import StandUp
@@ -119,11 +120,10 @@ def _posture(
                 forearms_vertical=i.forearms_vertical,
                 perch_at=perch_at,
             )
-            slope = thigh_slope(robot, sitting.q) - scene.seat_tilt
-            if perch_at is not None and slope <= PERCH_SLOPE:  # the thighs' backs would dip into the seat
-                raise InfeasibleStart(
-                    f"{s.name}: perched on the seat's front edge the thighs slope {slope:.1f} degrees down toward the "
-                    f"knees from the seat's top, not more than {PERCH_SLOPE:g}: they would lie on the seat"
+            if perch_at is not None and (slope := seat_slope(robot, sitting.q) - scene.seat_tilt) <= PERCH_SLOPE:
+                raise InfeasibleStart(  # the backs of the seat surfaces would dip into the seat behind its edge
+                    f"{s.name}: perched on the seat's front edge the seat surfaces slope {slope:.1f} degrees down to "
+                    f"the front from the seat's top, not more than {PERCH_SLOPE:g}: they would lie on the seat"
                 )
             return sitting
         return wall_lean_posture(
@@ -176,8 +176,9 @@ def held_posture(
             notes: tuple[str, ...] = ()
             if perch_at is not None:
                 notes += (
-                    f"thighs perched on the seat's front edge, sloping {thigh_slope(robot, posture.q):.0f} degrees: "
-                    f"no posture with them flat on the seat reaches or holds the targets ({first})",
+                    f"{' and '.join(c.name for c in robot.spec.seat)} perched on the seat's front edge, sloping "
+                    f"{seat_slope(robot, posture.q):.0f} degrees: no posture with them flat on the seat reaches or "
+                    f"holds the targets ({first})",
                 )
             if hand_x != target:
                 notes += (
@@ -236,10 +237,14 @@ def perch_points(robot: RobotModel) -> tuple[float, ...]:
     return tuple(x0 + f * (x1 - x0) for f in PERCH_POINTS)
 
 
-def thigh_slope(robot: RobotModel, q: np.ndarray) -> float:
-    """How far (degrees) the first seat surface's x axis points down from the horizontal in posture ``q``."""
-    axis = robot.frame_placement(q, robot.spec.seat[0].name).rotation[:, 0]
-    return float(np.degrees(np.arcsin(-axis[2])))
+def surface_slope(placement: pin.SE3) -> float:
+    """How far (degrees) the x axis of a surface frame at ``placement`` points down from the horizontal."""
+    return math.degrees(math.asin(-float(placement.rotation[2, 0])))
+
+
+def seat_slope(robot: RobotModel, q: np.ndarray) -> float:
+    """`surface_slope` of the first seat surface in posture ``q``."""
+    return surface_slope(robot.frame_placement(q, robot.spec.seat[0].name))
 
 
 def seat_surfaces_on_the_chair(
@@ -261,7 +266,7 @@ def seat_surfaces_on_the_chair(
         along, across = placement.rotation[0, :2]  # d(world x) / d(local x), d(world x) / d(local y)
         (x0, x1), (y0, y1) = seat.x_range, seat.y_range
         reach = placement.translation[0] + max(across * y0, across * y1)  # the world x of local x = 0, worst y
-        slope = math.degrees(math.asin(-placement.rotation[2, 0])) - chair.seat_tilt
+        slope = surface_slope(placement) - chair.seat_tilt
         surfaces.append(seat)
         if slope > PERCH_SLOPE and abs(along) > 0.5:  # perched: on the edge line only
             edge = float((front - reach) / along)
