@@ -214,22 +214,18 @@ def trunk_turn(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 def robot_flywheel(robot: RobotModel, cop_margin: float, torque_limit_fraction: float = 0.75) -> Flywheel:
     """The flywheel model of ``robot`` standing (`RobotModel.standing_configuration`), along x: its mass, the
     CoM height above the soles, ``J`` the centroidal angular momentum about y of `trunk_turn` (Pinocchio's
-    ``ccrba``), the soles' x range shrunk by ``cop_margin`` (m) about the feet centre, and the largest moment
-    the hips' pitch motors give at ``torque_limit_fraction`` of their URDF effort."""
+    ``ccrba``), the soles' x range shrunk by ``cop_margin`` (m; `RobotModel.support_box`) about the feet
+    centre, and the largest moment the hips' pitch motors give at ``torque_limit_fraction`` of their URDF
+    effort."""
     model, data = robot.model, robot.model.createData()
     q = robot.standing_configuration()
     pin.ccrba(model, data, q, trunk_turn(robot, q))
     inertia = float(data.hg.angular[1])
     com = pin.centerOfMass(model, data, q)
-    soles = [robot.frame_placement(q, s.name) for s in robot.spec.soles]
-    centre = np.mean([s.translation for s in soles], axis=0)
-    xs = [
-        (s.translation + s.rotation @ np.array([x, 0.0, 0.0]))[0] - centre[0]
-        for s, spec in zip(soles, robot.spec.soles, strict=True)
-        for x in (spec.x_range[0] + cop_margin, spec.x_range[1] - cop_margin)
-    ]
+    centre = np.mean([robot.frame_placement(q, s.name).translation for s in robot.spec.soles], axis=0)
+    (lo, hi), _ = robot.support_box(cop_margin)
     moment = torque_limit_fraction * sum(float(model.effortLimit[idx]) for idx, _ in hip_pitch_joints(robot, q))
-    return Flywheel(robot.mass, float(com[2] - centre[2]), inertia, (min(xs), max(xs)), moment)
+    return Flywheel(robot.mass, float(com[2] - centre[2]), inertia, (lo - centre[0], hi - centre[0]), moment)
 
 
 def _joint_of(model: pin.Model, velocity_index: int) -> int:
