@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from upright.scenarios import ScenarioError, load_scenario
-from upright.scenarios.build import EDGE_CONTACT_LENGTH, MIN_SEAT_OVERLAP, build
+from upright.scenarios.build import ARMREST_END, EDGE_CONTACT_LENGTH, MIN_SEAT_OVERLAP, build
 from upright.scenarios.config import InfeasibleStart
 from upright.scenarios.run import run_scenario
 
@@ -70,13 +70,14 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
             r"initial.hand_x = 0 m is not over the armrests \(x from -0.51 to -0.11 m\)",
         ),
         ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
-        # CoM 0.30 m behind the feet on a 0.39 m seat: flat thighs leave the feet above the floor, and perched on
-        # the seat's front edge the trunk leans back past the fall criterion (the hands beside the hips); the
-        # refusal gives the first reason of each way of sitting.
+        # CoM 0.30 m behind the feet on a 0.36 m seat: flat thighs leave a foot above the floor, and perched on
+        # the seat's front edge no hand placement from 12 cm behind the CoM on is within the arms' reach; the
+        # refusal gives the first reason of each way of sitting and where the perched hands were tried.
         (
-            "initial.com_x=-0.30 scene.seat_height=0.39",
-            r"no sitting posture on a seat 0.39 m high .* misses its target by .*; with the thighs perched on the "
-            r"seat's front edge: the posture that reaches these targets has its base tilted \d+ degrees",
+            "initial.com_x=-0.30 scene.seat_height=0.36",
+            r"no sitting posture on a seat 0.36 m high .* misses its target by .*; with the thighs perched on the "
+            r"seat's front edge: no sitting posture .*_hand misses its target by .* \(the hands perched at "
+            r"x = -0.42, [^)]*\)\)$",
         ),
         # the paper's flat sitting only: a seat too high for it is refused, nothing perched
         (
@@ -123,7 +124,7 @@ def test_a_hand_placement_that_cannot_hold_moves_along_the_armrests(monkeypatch)
     hands = [built.robot.frame_placement(built.q0, h.name).translation for h in built.robot.spec.hands]
     np.testing.assert_allclose([p[0] for p in hands], -0.23, atol=1e-4)
     with pytest.raises(InfeasibleStart, match="refused here on purpose"):
-        build(load_scenario("chair", ["initial.hand_x_search=0"]))
+        build(load_scenario("chair", ["initial.hand_x_search=0", "initial.perch=false"]))  # (perched, elsewhere)
     monkeypatch.undo()
     assert build(load_scenario("chair", ["run.duration=0.05"])).notes == ()  # the default needs no search
 
@@ -234,6 +235,30 @@ def test_on_a_seat_too_high_for_flat_thighs_they_rest_on_its_front_edge(perched)
         # in the sagittal plane; across it the feet and thighs share an internal squeeze that no wrench fixes
         sagittal = [0, 2]
         assert np.linalg.norm((delivered - planned)[sagittal]) < 0.1 * np.linalg.norm(planned), (delivered, planned)
+
+
+def test_perched_the_hands_go_behind_the_com(perched) -> None:
+    """Perched, the hands go ``initial.perch_hand_x`` from the CoM (the chair's: 12 cm behind it, on the
+    armrests), sitting flat ``initial.hand_x`` from it (the default start: beside the hips, at the armrests'
+    front end); with ``perch_hand_x`` as ``hand_x`` the perched hands go where the flat ones would."""
+
+    def hands_x(built) -> list[float]:
+        return [built.robot.frame_placement(built.q0, h.name).translation[0] for h in built.robot.spec.hands]
+
+    i = perched.scenario.initial
+    assert i.perch_hand_x == -0.12 and i.hand_x == 0.0
+    np.testing.assert_allclose(hands_x(perched), i.com_x - 0.12, atol=1e-4)
+    assert len(perched.notes) == 1  # the perch; the hands went where asked
+    flat = build(load_scenario("chair", ["run.duration=0.05"]))
+    assert flat.notes == () and flat.scenario.initial.com_x == i.com_x
+    np.testing.assert_allclose(hands_x(flat), i.com_x, atol=1e-4)
+    beside = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_x=0.0"]))
+    assert len(beside.notes) == 1 and beside.notes[0].startswith("left_thigh and right_thigh perched")
+    np.testing.assert_allclose(hands_x(beside), i.com_x, atol=1e-4)
+    # beyond the armrests' front end the perched hands stop 2 cm short of it, and the run names the key
+    ahead = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_x=0.2"]))
+    assert "initial.com_x + initial.perch_hand_x = 0.00 m is beyond it" in ahead.notes[1]
+    np.testing.assert_allclose(hands_x(ahead), ahead.sim.scene.armrest_front - ARMREST_END, atol=1e-4)
 
 
 def test_from_the_seat_s_front_edge_talos_stands_up(tmp_path) -> None:

@@ -59,7 +59,7 @@ def _keys_read(name: str, *sets: str) -> set[str]:
 
 def test_every_key_is_read_by_a_wall_or_a_chair_run() -> None:
     pushed = ("disturbance.push_duration=0.02", "disturbance.push_time=0.01")  # the push's force, read when it acts
-    read = _keys_read("wall", *pushed) | _keys_read("chair")
+    read = _keys_read("wall", *pushed) | _keys_read("chair", "scene.seat_height=0.42")  # perched: its hands' key
     keys = _leaf_keys(WallScene, ChairScene)
     figures = {k for k in keys if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)
     assert keys - figures - read == set()
@@ -114,6 +114,10 @@ def test_the_scene_is_a_type_whose_keys_are_its_own() -> None:
         load_scenario("chair", ["initial.hand_spacing=0.7"])
     with pytest.raises(ScenarioError, match="initial.hand_x is read on a chair only"):
         load_scenario("wall", ["initial.hand_x=-0.1"])
+    with pytest.raises(ScenarioError, match="initial.perch_hand_x is read on a chair only"):
+        load_scenario("wall", ["initial.perch_hand_x=-0.1"])
+    with pytest.raises(ScenarioError, match="initial.perch_hand_x"):
+        load_scenario("chair", ["initial.perch_hand_x=0.8"])  # beyond +-0.5 m of the CoM
     flat = {"scene": {"kind": "chair", "wall_distance": 0.8, "seat_height": 0.4}, "initial": {"hand_spacing": 0.7}}
     old = scenario_from_dict(renamed(flat)).scene
     assert isinstance(old, ChairScene) and old.seat_height == 0.4 and old.armrest_spacing == 0.7

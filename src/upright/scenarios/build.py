@@ -150,18 +150,13 @@ def held_posture(
     perched on its front edge (`perch_points`; ``initial.perch``, beyond the paper: its TORO sat flat).
     The first refusal is raised when none holds."""
     i = s.initial
-    target = armrest_hand_x(s, scene) if isinstance(scene, ChairScene) else i.hand_x
-    placements = [target]
-    if isinstance(scene, ChairScene):
-        back, front = _hand_range(scene)
-        steps = int(round(i.hand_x_search / HAND_SEARCH_STEP))
-        for k in range(1, steps + 1):
-            placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP)
-                           if back < x < front]  # fmt: skip
     first: InfeasibleStart | None = None  # of every try: the refusal
     perched: InfeasibleStart | None = None  # of the first perch tried
     perches = (None, *perch_points(robot)) if isinstance(scene, ChairScene) and i.perch else (None,)
+    tried: dict[bool, list[float]] = {}  # sitting flat / perched: the hand placements tried
     for perch_at in perches:
+        target, placements = hand_placements(s, scene, perched=perch_at is not None)
+        tried.setdefault(perch_at is not None, placements)
         here: InfeasibleStart | None = None  # of this way of sitting: why the hands moved
         for hand_x in placements:
             try:
@@ -185,35 +180,59 @@ def held_posture(
                     f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
                     f"x = {target:.2f} m ({here})",
                 )
-            elif i.hand_x_from_com and target != i.com_x + i.hand_x:
+            elif isinstance(scene, ChairScene) and target != (wanted := _wanted_hand_x(s, perch_at is not None)):
+                key = "perch_hand_x" if perch_at is not None and i.perch_hand_x is not None else "hand_x"
                 notes += (
-                    f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.hand_x = "
-                    f"{i.com_x + i.hand_x:.2f} m is beyond it",
+                    f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.{key} = "
+                    f"{wanted:.2f} m is beyond it",
                 )
             return posture, notes
     assert first is not None
-    tried = []
-    if len(placements) > 1:
-        tried.append(
-            f"the hands were also tried at x = {', '.join(f'{x:.2f}' for x in placements)} m along the armrests"
-        )
+    said = []
+    if len(tried[False]) > 1:
+        said.append(f"the hands were also tried at x = {_xs(tried[False])} m along the armrests")
     if perched is not None:
-        tried.append(f"with the thighs perched on the seat's front edge: {str(perched).removeprefix(f'{s.name}: ')}")
-    raise InfeasibleStart(f"{first} ({'; '.join(tried)})") if tried else first
+        said.append(f"with the thighs perched on the seat's front edge: {str(perched).removeprefix(f'{s.name}: ')}")
+        if tried[True] != tried[False]:
+            said[-1] += f" (the hands perched at x = {_xs(tried[True])} m)"
+    raise InfeasibleStart(f"{first} ({'; '.join(said)})") if said else first
+
+
+def _xs(placements: list[float]) -> str:
+    return ", ".join(f"{x:.2f}" for x in placements)
 
 
 ARMREST_END = 0.02  # m: the hands' contact points stay this far from the armrests' ends
 
 
-def armrest_hand_x(s: Scenario, chair: ChairScene) -> float:
-    """Where along x the hands first go on the armrests (m, world): ``initial.hand_x``, or with
-    ``initial.hand_x_from_com`` that far from ``initial.com_x`` and within the armrests (`ARMREST_END` from
-    their ends)."""
-    i = s.initial
-    if not i.hand_x_from_com:
-        return i.hand_x
+def hand_placements(s: Scenario, scene: WallScene | ChairScene, perched: bool = False) -> tuple[float, list[float]]:
+    """Where the hands first go along x (m, world) and every placement to try, in order: on a wall
+    ``initial.hand_x`` alone; on a chair `armrest_hand_x`, then along the armrests `HAND_SEARCH_STEP` apart,
+    nearest first, up to ``initial.hand_x_search`` away."""
+    if not isinstance(scene, ChairScene):
+        return s.initial.hand_x, [s.initial.hand_x]
+    target = armrest_hand_x(s, scene, perched)
+    back, front = _hand_range(scene)
+    placements = [target]
+    for k in range(1, int(round(s.initial.hand_x_search / HAND_SEARCH_STEP)) + 1):
+        placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP) if back < x < front]
+    return target, placements
+
+
+def armrest_hand_x(s: Scenario, chair: ChairScene, perched: bool = False) -> float:
+    """Where along x the hands first go on the armrests (m, world): `_wanted_hand_x` within the armrests
+    (`ARMREST_END` from their ends)."""
     back, front = _hand_range(chair)
-    return min(max(i.com_x + i.hand_x, back), front)
+    return min(max(_wanted_hand_x(s, perched), back), front)
+
+
+def _wanted_hand_x(s: Scenario, perched: bool) -> float:
+    """The hands' x (m, world) that the scenario asks for: ``initial.com_x + initial.perch_hand_x`` perched
+    (when set), else ``initial.hand_x``, from ``initial.com_x`` with ``initial.hand_x_from_com``."""
+    i = s.initial
+    if perched and i.perch_hand_x is not None:
+        return i.com_x + i.perch_hand_x
+    return i.com_x + i.hand_x if i.hand_x_from_com else i.hand_x
 
 
 def _hand_range(chair: ChairScene) -> tuple[float, float]:
