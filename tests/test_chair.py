@@ -71,12 +71,13 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
         ),
         ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
         # CoM 0.30 m behind the feet on a 0.36 m seat: flat thighs leave a foot above the floor, and perched on
-        # the seat's front edge no hand placement from 12 cm behind the CoM on is within the arms' reach; the
-        # refusal gives the first reason of each way of sitting and where the perched hands were tried.
+        # the seat's front edge no posture with the hands from 12 cm behind the CoM on reaches the targets within
+        # the joint limits; the refusal gives the first reason of each way of sitting and where the perched hands
+        # were tried.
         (
             "initial.com_x=-0.30 scene.seat_height=0.36",
             r"no sitting posture on a seat 0.36 m high .* misses its target by .*; with the thighs perched on the "
-            r"seat's front edge: no sitting posture .*_hand misses its target by .* \(the hands perched at "
+            r"seat's front edge: no sitting posture .* misses its target by .* \(the hands perched at "
             r"x = -0.42, [^)]*\)\)$",
         ),
         # the paper's flat sitting only: a seat too high for it is refused, nothing perched

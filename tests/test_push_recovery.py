@@ -87,7 +87,7 @@ def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_l
     assert paper.fall
 
 
-def _shoved_wall(angle: float, impulse: float, at: float, duration: float) -> list[str]:
+def _shoved(angle: float, impulse: float, at: float, duration: float) -> list[str]:
     return [
         f"disturbance.push_force={list(_shove(angle, impulse))}",
         f"disturbance.push_time={at}",
@@ -99,16 +99,30 @@ def _shoved_wall(angle: float, impulse: float, at: float, duration: float) -> li
 @pytest.mark.parametrize("angle", range(0, 360, 45))
 def test_the_wall_rise_recovers_a_10_Ns_shove_in_every_direction(angle: int) -> None:
     """Issue 13's shoves during the rise: 10 N s at 0.6 s (switch 0.35 s, settled 0.74 s unshoven), feet flat."""
-    log, metrics = record(build(load_scenario("wall", _shoved_wall(angle, 10.0, 0.6, 2.6))))
+    log, metrics = record(build(load_scenario("wall", _shoved(angle, 10.0, 0.6, 2.6))))
     assert metrics.success, metrics.failure_reason
     assert log["foot_tilt_deg"][log["t"] >= 0.6].max() < 1.0
+
+
+@pytest.mark.parametrize("at", [0.6, 0.8])
+def test_the_chair_rise_recovers_a_10_Ns_backward_shove_with_the_standing_margin_from_the_switch(at: float) -> None:
+    """The chair's rise (switch 0.41 s, settled 0.79 s unshoven) shoved 10 N s backward, toward the chair: with
+    the 1 cm CoP margin from the switch on (`strategy.standing_cop_margin_from = "rising"`, as shipped) it stands
+    still again with the feet flat; with the push's 3 cm until settled the base passes 45 degrees (1.17 s and
+    1.21 s)."""
+    log, metrics = record(build(load_scenario("chair", _shoved(180, 10.0, at, 2.6))))
+    assert metrics.success, metrics.failure_reason
+    assert log["foot_tilt_deg"][log["t"] >= at].max() < 1.0
+    late = load_scenario("chair", [*_shoved(180, 10.0, at, 2.6), "strategy.standing_cop_margin_from=standing"])
+    _, before = record(build(late))
+    assert before.fall
 
 
 @pytest.mark.parametrize("angle", range(0, 360, 45))
 def test_after_the_wall_run_a_20_Ns_shove_is_recovered_in_every_direction(angle: int) -> None:
     """Issue 13's shoves after settling: 20 N s at 3.5 s in the 8 horizontal directions, feet flat, standing
     still again (the README's push table; 30 N s forward and backward still fall)."""
-    log, metrics = record(build(load_scenario("wall", _shoved_wall(angle, IMPULSE, 3.5, 6.0))))
+    log, metrics = record(build(load_scenario("wall", _shoved(angle, IMPULSE, 3.5, 6.0))))
     assert metrics.success, metrics.failure_reason
     after = log["t"] >= 3.5
     assert log["foot_tilt_deg"][after].max() < 1.0

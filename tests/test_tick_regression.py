@@ -21,15 +21,20 @@ from upright.scenarios.run import record
 
 DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
-# wall limits the CoM wrench and has the standing CoP margin from the switch on, and the limit of all three takes
-# the angular momentum into account.
+# wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
+# limit of all three takes the angular momentum into account.
 RECORDED_WITH = {
     "wall": [
         "strategy.cmp_limit=standing",
         "strategy.standing_cop_margin_from=standing",
         "strategy.cmp_momentum=false",
     ],
-    "chair": ["cam.weight=-1", "cam.arms=true", "strategy.cmp_momentum=false"],
+    "chair": [
+        "cam.weight=-1",
+        "cam.arms=true",
+        "strategy.cmp_momentum=false",
+        "strategy.standing_cop_margin_from=standing",
+    ],
     "wall-50n": ["strategy.cmp_momentum=false"],
 }
 GOLDEN = {"pyramidal": DATA / "golden_logs.npz", "elliptic": DATA / "golden_logs_elliptic.npz"}

@@ -242,9 +242,9 @@ def _hand_range(chair: ChairScene) -> tuple[float, float]:
 
 MIN_SEAT_OVERLAP = 0.5  # of a seat surface's length that must lie on the seat
 # Along a seat surface (0: its back end, 1: its front end), where a perch puts the seat's edge, in the order
-# tried: mid-thigh, then nearer the hip, then near the surface's front end (the pelvis furthest back on the
-# seat, the trunk reclined least: the leans far behind the feet).
-PERCH_POINTS = (0.5, 0.25, 0.9)
+# tried: near the surface's front end first (the pelvis furthest back on the seat, the trunk reclined least,
+# the most room to the 45 degrees of base tilt counted as a fall), then mid-thigh, then nearer the hip.
+PERCH_POINTS = (0.9, 0.5, 0.25)
 PERCH_SLOPE = 2.0  # degrees: a seat surface sloping more than this down from the seat's top rests on its edge
 EDGE_CONTACT_LENGTH = 0.004  # m: the CoP range along a thigh perched on the seat's edge (a line contact)
 
