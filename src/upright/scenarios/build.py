@@ -144,11 +144,12 @@ def held_posture(
     robot: RobotModel, s: Scenario, scene: WallScene | ChairScene
 ) -> tuple[PostureSolution, tuple[str, ...]]:
     """The initial posture, checked on the chair and held at rest (`check_static_feasibility`); and the notes
-    on what it changed. On a chair whose hands cannot be reached or held at ``initial.hand_x``, the hands are
-    tried along the armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away
-    and over the bars); when none holds with the thighs flat on the seat, the same again with the thighs
-    perched on its front edge (`perch_points`; ``initial.perch``, beyond the paper: its TORO sat flat).
-    The first refusal is raised when none holds."""
+    on what it changed. On a chair whose hands cannot be reached or held where the scenario puts them
+    (`hand_placements`: ``initial.hand_x``, perched ``initial.perch_hand_x``), the hands are tried along the
+    armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away and over the bars);
+    when none holds with the thighs flat on the seat, the same again with the thighs perched on its front edge
+    (`perch_points`; ``initial.perch``, beyond the paper: its TORO sat flat). The first refusal is raised when
+    none holds."""
     i = s.initial
     first: InfeasibleStart | None = None  # of every try: the refusal
     perched: InfeasibleStart | None = None  # of the first perch tried
