@@ -71,14 +71,14 @@ def test_the_seat_carries_weight_at_rest_and_is_released_at_the_switch(tmp_path)
         ),
         ("scene.seat_front=-0.28", r"the thigh 'left_thigh' reaches x from .* less than half of it on the seat"),
         # CoM 0.30 m behind the feet on a 0.36 m seat: flat thighs leave a foot above the floor, and perched on
-        # the seat's front edge no posture with the hands from 12 cm behind the CoM on reaches the targets within
+        # the seat's front edge no posture with the hands from 1.55 times the CoM's x on reaches the targets within
         # the joint limits; the refusal gives the first reason of each way of sitting and where the perched hands
         # were tried.
         (
             "initial.com_x=-0.30 scene.seat_height=0.36",
             r"no sitting posture on a seat 0.36 m high .* misses its target by .*; with the thighs perched on the "
             r"seat's front edge: no sitting posture .* misses its target by .* \(the hands perched at "
-            r"x = -0.42, [^)]*\)\)$",
+            r"x = -0.4\d, [^)]*\)\)$",
         ),
         # the paper's flat sitting only: a seat too high for it is refused, nothing perched
         (
@@ -239,26 +239,26 @@ def test_on_a_seat_too_high_for_flat_thighs_they_rest_on_its_front_edge(perched)
 
 
 def test_perched_the_hands_go_behind_the_com(perched) -> None:
-    """Perched, the hands go ``initial.perch_hand_x`` from the CoM (the chair's: 12 cm behind it, on the
-    armrests), sitting flat ``initial.hand_x`` from it (the default start: beside the hips, at the armrests'
-    front end); with ``perch_hand_x`` as ``hand_x`` the perched hands go where the flat ones would."""
+    """Perched, the hands go to ``initial.perch_hand_ratio`` times the CoM's x (the chair's 1.55: 11 cm behind
+    the CoM at -0.20 m, on the armrests), sitting flat ``initial.hand_x`` from the CoM (the default start: beside
+    the hips); with the ratio 1 the perched hands go beside the CoM too, and ahead of the armrests' front end
+    they stop 2 cm short of it and the run names the key."""
 
     def hands_x(built) -> list[float]:
         return [built.robot.frame_placement(built.q0, h.name).translation[0] for h in built.robot.spec.hands]
 
     i = perched.scenario.initial
-    assert i.perch_hand_x == -0.12 and i.hand_x == 0.0
-    np.testing.assert_allclose(hands_x(perched), i.com_x - 0.12, atol=1e-4)
+    assert i.perch_hand_ratio == 1.55 and i.hand_x == 0.0
+    np.testing.assert_allclose(hands_x(perched), 1.55 * i.com_x, atol=1e-4)
     assert len(perched.notes) == 1  # the perch; the hands went where asked
     flat = build(load_scenario("chair", ["run.duration=0.05"]))
     assert flat.notes == () and flat.scenario.initial.com_x == i.com_x
     np.testing.assert_allclose(hands_x(flat), i.com_x, atol=1e-4)
-    beside = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_x=0.0"]))
+    beside = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_ratio=1"]))
     assert len(beside.notes) == 1 and beside.notes[0].startswith("left_thigh and right_thigh perched")
     np.testing.assert_allclose(hands_x(beside), i.com_x, atol=1e-4)
-    # beyond the armrests' front end the perched hands stop 2 cm short of it, and the run names the key
-    ahead = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_x=0.2"]))
-    assert "initial.com_x + initial.perch_hand_x = 0.00 m is beyond it" in ahead.notes[1]
+    ahead = build(load_scenario("chair", ["scene.seat_height=0.42", "initial.perch_hand_ratio=0.25"]))
+    assert "initial.perch_hand_ratio * initial.com_x = -0.05 m is beyond it" in ahead.notes[1]
     np.testing.assert_allclose(hands_x(ahead), ahead.sim.scene.armrest_front - ARMREST_END, atol=1e-4)
 
 

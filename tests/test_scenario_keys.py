@@ -114,10 +114,10 @@ def test_the_scene_is_a_type_whose_keys_are_its_own() -> None:
         load_scenario("chair", ["initial.hand_spacing=0.7"])
     with pytest.raises(ScenarioError, match="initial.hand_x is read on a chair only"):
         load_scenario("wall", ["initial.hand_x=-0.1"])
-    with pytest.raises(ScenarioError, match="initial.perch_hand_x is read on a chair only"):
-        load_scenario("wall", ["initial.perch_hand_x=-0.1"])
-    with pytest.raises(ScenarioError, match="initial.perch_hand_x"):
-        load_scenario("chair", ["initial.perch_hand_x=0.8"])  # beyond +-0.5 m of the CoM
+    with pytest.raises(ScenarioError, match="initial.perch_hand_ratio is read on a chair only"):
+        load_scenario("wall", ["initial.perch_hand_ratio=1.5"])
+    with pytest.raises(ScenarioError, match=r"initial.perch_hand_ratio must be in \[0, 3\]"):
+        load_scenario("chair", ["initial.perch_hand_ratio=4"])
     flat = {"scene": {"kind": "chair", "wall_distance": 0.8, "seat_height": 0.4}, "initial": {"hand_spacing": 0.7}}
     old = scenario_from_dict(renamed(flat)).scene
     assert isinstance(old, ChairScene) and old.seat_height == 0.4 and old.armrest_spacing == 0.7

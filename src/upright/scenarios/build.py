@@ -145,7 +145,7 @@ def held_posture(
 ) -> tuple[PostureSolution, tuple[str, ...]]:
     """The initial posture, checked on the chair and held at rest (`check_static_feasibility`); and the notes
     on what it changed. On a chair whose hands cannot be reached or held where the scenario puts them
-    (`hand_placements`: ``initial.hand_x``, perched ``initial.perch_hand_x``), the hands are tried along the
+    (`hand_placements`: ``initial.hand_x``, perched ``initial.perch_hand_ratio``), the hands are tried along the
     armrests (`HAND_SEARCH_STEP` apart, nearest first, up to ``initial.hand_x_search`` away and over the bars);
     when none holds with the thighs flat on the seat, the same again with the thighs perched on its front edge
     (`perch_points`; ``initial.perch``, beyond the paper: its TORO sat flat). The first refusal is raised when
@@ -182,11 +182,12 @@ def held_posture(
                     f"x = {target:.2f} m ({here})",
                 )
             elif isinstance(scene, ChairScene) and target != (wanted := _wanted_hand_x(s, perch_at is not None)):
-                key = "perch_hand_x" if perch_at is not None and i.perch_hand_x is not None else "hand_x"
-                notes += (
-                    f"hands at x = {target:.2f} m, at the armrests' end: initial.com_x + initial.{key} = "
-                    f"{wanted:.2f} m is beyond it",
+                asked = (
+                    "initial.perch_hand_ratio * initial.com_x"
+                    if perch_at is not None and i.perch_hand_ratio is not None
+                    else "initial.com_x + initial.hand_x"
                 )
+                notes += (f"hands at x = {target:.2f} m, at the armrests' end: {asked} = {wanted:.2f} m is beyond it",)
             return posture, notes
     assert first is not None
     said = []
@@ -228,11 +229,11 @@ def armrest_hand_x(s: Scenario, chair: ChairScene, perched: bool = False) -> flo
 
 
 def _wanted_hand_x(s: Scenario, perched: bool) -> float:
-    """The hands' x (m, world) that the scenario asks for: ``initial.com_x + initial.perch_hand_x`` perched
-    (when set), else ``initial.hand_x``, from ``initial.com_x`` with ``initial.hand_x_from_com``."""
+    """The hands' x (m, world) that the scenario asks for: ``initial.perch_hand_ratio * initial.com_x``
+    perched (when set), else ``initial.hand_x``, from ``initial.com_x`` with ``initial.hand_x_from_com``."""
     i = s.initial
-    if perched and i.perch_hand_x is not None:
-        return i.com_x + i.perch_hand_x
+    if perched and i.perch_hand_ratio is not None:
+        return i.perch_hand_ratio * i.com_x
     return i.com_x + i.hand_x if i.hand_x_from_com else i.hand_x
 
 

@@ -74,11 +74,12 @@ class InitialSection:
     reached no armrest 0.40-0.50 m high from a 0.28 m seat). ``perch``: on a chair where no posture with the
     thighs (the seat surfaces) flat on the seat reaches or holds the targets (a seat too high for the feet to
     reach the floor so), sit on its front edge with the thighs sloping down to the knees (beyond the paper,
-    whose TORO sat flat); false refuses such a start. ``perch_hand_x``: perched, the hands go this far from
-    ``com_x`` along x (m; negative: behind the CoM; searched along the armrests like ``hand_x``); None: where
-    they go sitting flat. Perched, the pelvis is on the seat's front edge ahead of the CoM, the trunk reclined:
-    the push's forward force at the feet, below the CoM, pitches the body backward, and only the hands'
-    weight behind the CoM pitches it forward again (beyond the paper). `SCENE_KEYS` says which keys each scene reads:
+    whose TORO sat flat); false refuses such a start. ``perch_hand_ratio``: perched, the hands go to x =
+    ``perch_hand_ratio * com_x`` (both from the feet centre: 1 beside the CoM, 1.5 half as far again behind the
+    feet as the CoM; searched along the armrests like ``hand_x``); None: where they go sitting flat. Perched, the
+    pelvis is on the seat's front edge ahead of the CoM, the trunk reclined: the push's forward force at the
+    feet, below the CoM, pitches the body backward, and the hands' weight behind the CoM pitches it forward again,
+    the more the further the CoM is behind the feet (beyond the paper). `SCENE_KEYS` says which keys each scene reads:
     a scenario that sets one its scene does not read is refused."""
 
     SCENE_KEYS: ClassVar[dict[str, type[WallScene] | type[ChairScene]]] = {
@@ -89,7 +90,7 @@ class InitialSection:
         "hand_x_search": ChairScene,
         "forearms_vertical": ChairScene,
         "perch": ChairScene,
-        "perch_hand_x": ChairScene,
+        "perch_hand_ratio": ChairScene,
     }
 
     com_x: float = 0.2
@@ -100,7 +101,7 @@ class InitialSection:
     hand_x_search: float = 0.12
     forearms_vertical: bool = True
     perch: bool = True
-    perch_hand_x: float | None = None
+    perch_hand_ratio: float | None = None
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,7 @@ class Scenario:
             ("initial.hand_spacing", i.hand_spacing, 0.0, 1.5, True, False),
             ("initial.hand_x", i.hand_x, -1.0, 1.0, False, False),
             ("initial.hand_x_search", i.hand_x_search, 0.0, 0.5, False, False),
-            ("initial.perch_hand_x", i.perch_hand_x, -0.5, 0.5, False, False),
+            ("initial.perch_hand_ratio", i.perch_hand_ratio, 0.0, 3.0, False, False),
             *(range_ for kind in ("feet", "hands", "seat") for range_ in _contact_ranges(kind, getattr(c, kind))),
             ("strategy.standing_cop_margin", st.standing_cop_margin, -1.0, 0.06, False, True),
             ("strategy.push_start", st.push_start, 0.0, 10.0, False, False),
