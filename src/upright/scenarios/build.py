@@ -154,10 +154,9 @@ def held_posture(
     first: InfeasibleStart | None = None  # of every try: the refusal
     perched: InfeasibleStart | None = None  # of the first perch tried
     perches = (None, *perch_points(robot)) if isinstance(scene, ChairScene) and i.perch else (None,)
-    tried: dict[bool, list[float]] = {}  # sitting flat / perched: the hand placements tried
+    ways = {p: hand_placements(s, scene, perched=p) for p in (False, True)}  # sitting flat / perched: the hands
     for perch_at in perches:
-        target, placements = hand_placements(s, scene, perched=perch_at is not None)
-        tried.setdefault(perch_at is not None, placements)
+        target, placements = ways[perch_at is not None]
         here: InfeasibleStart | None = None  # of this way of sitting: why the hands moved
         for hand_x in placements:
             try:
@@ -191,12 +190,13 @@ def held_posture(
             return posture, notes
     assert first is not None
     said = []
-    if len(tried[False]) > 1:
-        said.append(f"the hands were also tried at x = {_xs(tried[False])} m along the armrests")
+    (_, flat), (_, perched_at) = ways[False], ways[True]
+    if len(flat) > 1:
+        said.append(f"the hands were also tried at x = {_xs(flat)} m along the armrests")
     if perched is not None:
         said.append(f"with the thighs perched on the seat's front edge: {str(perched).removeprefix(f'{s.name}: ')}")
-        if tried[True] != tried[False]:
-            said[-1] += f" (the hands perched at x = {_xs(tried[True])} m)"
+        if perched_at != flat:
+            said[-1] += f" (the hands perched at x = {_xs(perched_at)} m)"
     raise InfeasibleStart(f"{first} ({'; '.join(said)})") if said else first
 
 
