@@ -156,7 +156,8 @@ def held_posture(
     perches = (None, *perch_points(robot)) if isinstance(scene, ChairScene) and i.perch else (None,)
     ways = {p: hand_placements(s, scene, perched=p) for p in (False, True)}  # sitting flat / perched: the hands
     for perch_at in perches:
-        target, placements = ways[perch_at is not None]
+        placements = ways[perch_at is not None]
+        target = placements[0]
         here: InfeasibleStart | None = None  # of this way of sitting: why the hands moved
         for hand_x in placements:
             try:
@@ -180,17 +181,14 @@ def held_posture(
                     f"hands at x = {hand_x:.2f} m on the armrests: no posture reaches or holds them at "
                     f"x = {target:.2f} m ({here})",
                 )
-            elif isinstance(scene, ChairScene) and target != (wanted := _wanted_hand_x(s, perch_at is not None)):
-                asked = (
-                    "initial.perch_hand_ratio * initial.com_x"
-                    if perch_at is not None and i.perch_hand_ratio is not None
-                    else "initial.com_x + initial.hand_x"
+            elif isinstance(scene, ChairScene) and target != (wanted := _wanted_hand_x(s, perch_at is not None))[0]:
+                notes += (
+                    f"hands at x = {target:.2f} m, at the armrests' end: {wanted[1]} = {wanted[0]:.2f} m is beyond it",
                 )
-                notes += (f"hands at x = {target:.2f} m, at the armrests' end: {asked} = {wanted:.2f} m is beyond it",)
             return posture, notes
     assert first is not None
     said = []
-    (_, flat), (_, perched_at) = ways[False], ways[True]
+    flat, perched_at = ways[False], ways[True]
     if len(flat) > 1:
         said.append(f"the hands were also tried at x = {_xs(flat)} m along the armrests")
     if perched is not None:
@@ -207,34 +205,37 @@ def _xs(placements: list[float]) -> str:
 ARMREST_END = 0.02  # m: the hands' contact points stay this far from the armrests' ends
 
 
-def hand_placements(s: Scenario, scene: WallScene | ChairScene, perched: bool = False) -> tuple[float, list[float]]:
-    """Where the hands first go along x (m, world) and every placement to try, in order: on a wall
+def hand_placements(s: Scenario, scene: WallScene | ChairScene, perched: bool = False) -> list[float]:
+    """The hands' placements along x (m, world) to try, in order, the first where they first go: on a wall
     ``initial.hand_x`` alone; on a chair `armrest_hand_x`, then along the armrests `HAND_SEARCH_STEP` apart,
     nearest first, up to ``initial.hand_x_search`` away."""
     if not isinstance(scene, ChairScene):
-        return s.initial.hand_x, [s.initial.hand_x]
+        return [s.initial.hand_x]
     target = armrest_hand_x(s, scene, perched)
     back, front = _hand_range(scene)
     placements = [target]
     for k in range(1, int(round(s.initial.hand_x_search / HAND_SEARCH_STEP)) + 1):
         placements += [x for x in (target - k * HAND_SEARCH_STEP, target + k * HAND_SEARCH_STEP) if back < x < front]
-    return target, placements
+    return placements
 
 
 def armrest_hand_x(s: Scenario, chair: ChairScene, perched: bool = False) -> float:
     """Where along x the hands first go on the armrests (m, world): `_wanted_hand_x` within the armrests
     (`ARMREST_END` from their ends)."""
     back, front = _hand_range(chair)
-    return min(max(_wanted_hand_x(s, perched), back), front)
+    return min(max(_wanted_hand_x(s, perched)[0], back), front)
 
 
-def _wanted_hand_x(s: Scenario, perched: bool) -> float:
-    """The hands' x (m, world) that the scenario asks for: ``initial.perch_hand_ratio * initial.com_x``
-    perched (when set), else ``initial.hand_x``, from ``initial.com_x`` with ``initial.hand_x_from_com``."""
+def _wanted_hand_x(s: Scenario, perched: bool) -> tuple[float, str]:
+    """The hands' x (m, world) that the scenario asks for, and the keys that say it: ``initial.perch_hand_ratio
+    * initial.com_x`` perched (when set), else ``initial.hand_x``, from ``initial.com_x`` with
+    ``initial.hand_x_from_com``."""
     i = s.initial
     if perched and i.perch_hand_ratio is not None:
-        return i.perch_hand_ratio * i.com_x
-    return i.com_x + i.hand_x if i.hand_x_from_com else i.hand_x
+        return i.perch_hand_ratio * i.com_x, "initial.perch_hand_ratio * initial.com_x"
+    if i.hand_x_from_com:
+        return i.com_x + i.hand_x, "initial.com_x + initial.hand_x"
+    return i.hand_x, "initial.hand_x"
 
 
 def _hand_range(chair: ChairScene) -> tuple[float, float]:
