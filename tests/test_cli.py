@@ -159,3 +159,51 @@ def test_capture_prints_the_least_trunk_excursion_per_shove() -> None:
     at_torso, through_com = float(rows[30.0][0]), float(rows[30.0][2])
     assert at_torso > 30.0 > through_com  # the shove's own angular momentum costs tens of degrees
     assert rows[60.0] == ["-", "-", "-", "-"]  # beyond any recovery without a step
+
+
+def _synthetic_run(path: Path, robot: str, t: list[float], x: list[float], xdot: list[float], cam: list[float]) -> Path:
+    """A run folder as `upright run` writes it, with only what `upright capture --from` and `load_run` read."""
+    import numpy as np
+
+    path.mkdir()
+    n = len(t)
+    zeros3 = np.zeros((n, 3))
+    com, vel, l_c = zeros3.copy(), zeros3.copy(), zeros3.copy()
+    com[:, 0], com[:, 2], vel[:, 0], l_c[:, 1] = x, 0.88, xdot, cam
+    arrays = {k: zeros3 for k in ("dcm", "vrp", "com_ref", "dcm_ref", "vrp_ref")}
+    np.savez(path / "log.npz", t=np.array(t), q=np.zeros((n, 7)), phase=np.zeros(n), com=com, com_velocity=vel,
+             cam=l_c, **arrays)  # fmt: skip
+    events = {"push_start": 0.1, "switch": t[2], "settled": None}
+    metrics = {"complete": True, "scenario": {"robot": {"name": robot}}, "events": events}
+    (path / "metrics.json").write_text(json.dumps(metrics))
+    return path
+
+
+def test_capture_from_a_run_bounds_the_state_it_reached(tmp_path: Path) -> None:
+    """`upright capture talos --from RUN --at EVENT|T`: the least trunk excursion from the run's CoM, CoM velocity
+    and angular momentum at the first tick at or after that time. A state at rest over the feet needs no trunk;
+    the state a 30 N s shove at the torso leaves (CoM over the feet moving at I/m, L = I times the lever) needs what
+    the shove table says for it (the same bound reached from the impulse instead of from a state)."""
+    lever = 0.41  # m, about the torso's (the table's default)
+    table = upright("capture", "talos", "--impulses", "30", "--lever", str(lever))
+    assert table.returncode == 0, table.stderr
+    forward = float(table.stdout.splitlines()[4].split()[1])
+    mass = float(table.stdout.splitlines()[0].split()[1])
+    run = _synthetic_run(
+        tmp_path / "run", "talos", [0.0, 0.1, 0.2, 0.3], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 30.0 / mass, 0.0],
+        [0.0, 0.0, 30.0 * lever, 0.0],
+    )  # fmt: skip
+    at_rest = upright("capture", "talos", "--from", str(run), "--at", "0.1")
+    assert at_rest.returncode == 0, at_rest.stderr
+    assert at_rest.stdout.splitlines()[-1].endswith(": 0.0 deg")
+    shoved = upright("capture", "talos", "--from", str(run), "--at", "switch")
+    assert shoved.returncode == 0, shoved.stderr
+    assert "at 0.200 s (switch)" in shoved.stdout
+    assert forward > 40.0 and float(shoved.stdout.splitlines()[-1].split()[-2]) == pytest.approx(forward, abs=0.15)
+    assert upright("capture", "talos", "--from", str(run), "--at", "0.15").stdout == shoved.stdout.replace(
+        " (switch)", ""
+    )  # the first tick at or after 0.15 s
+    one_line_error(upright("capture", "g1", "--from", str(run)), "the run is of 'talos', not 'g1'")
+    one_line_error(upright("capture", "talos", "--from", str(run), "--at", "settled"), "the run has no settled event")
+    one_line_error(upright("capture", "talos", "--from", str(run), "--at", "2"), "the run covers 0.000 to 0.300 s")
+    one_line_error(upright("capture", "talos", "--from", str(tmp_path)), "no log.npz")

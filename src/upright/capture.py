@@ -71,6 +71,11 @@ class Flywheel:
         """``(xi_0, L_0)`` after a shove of ``impulse`` (N s) ``lever`` (m) above the CoM."""
         return impulse / (self.mass * self.omega), impulse * lever
 
+    def dcm(self, com_x: float, com_velocity_x: float) -> float:
+        """``xi = x + xdot / omega`` (m) of a CoM at ``com_x`` (m, from the feet centre) moving at ``com_velocity_x``
+        (m/s): the state a recorded run reached, in this model's pendulum."""
+        return com_x + com_velocity_x / self.omega
+
 
 @dataclass(frozen=True)
 class Recovery:

@@ -33,6 +33,9 @@ from upright.robots import ROBOTS
 from upright.scenarios.config import MIN_DURATION
 from upright.sim.scene import SCENE_KINDS
 
+if typing.TYPE_CHECKING:
+    from upright.capture import Flywheel
+
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command whose reader went away
@@ -72,6 +75,21 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="M",
         help="height of the shove above the CoM (m; default: the torso link's CoM, where scenario pushes act)",
+    )
+    capture.add_argument(
+        "--from",
+        dest="from_run",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="instead of shoves: from the state a run (a folder of `upright run`) reached at --at",
+    )
+    capture.add_argument(
+        "--at",
+        default="switch",
+        metavar="T|EVENT",
+        help="with --from: a time (s) or an event of the run (push_start, hand_detach_left, hand_detach_right, "
+        "seat_off, switch, settled; default: switch)",
     )
     export = sub.add_parser(
         "export-mjcf",
@@ -322,14 +340,17 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         raise CaptureError(f"--impulses must be numbers separated by commas, got {args.impulses!r}") from None
     if not impulses or min(impulses) <= 0.0 or not 0.0 <= args.cop_margin < 0.05:
         raise CaptureError("--impulses must be > 0 N s and --cop-margin within [0, 0.05) m")
-    robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
+    run = _capture_run(args) if args.from_run is not None else None
+    robot = RobotModel(get_robot_spec(args.name), with_geometry=run is None)
     model = robot_flywheel(robot, args.cop_margin)
-    lever = push_lever(robot) if args.lever is None else args.lever
     lo, hi = model.cop_range
     print(
         f"{args.name}: {model.mass:.1f} kg, CoM {model.height:.3f} m above the soles, J = {model.inertia:.2f} kg m^2 "
         f"(the trunk about the hips), CoP {lo:+.3f} to {hi:+.3f} m, the hips' pitch {model.max_moment:.0f} N m"
     )
+    if run is not None:
+        return _capture_from_run(model, *run)
+    lever = push_lever(robot) if args.lever is None else args.lever
     print(
         "least trunk excursion (deg) that recovers the shove without a step; '-': none within 90 deg (upright.capture)"
     )
@@ -344,6 +365,55 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     for impulse in impulses:
         row = [cell(impulse, arm, sign) for arm in (lever, 0.0) for sign in (1.0, -1.0)]
         print(f"  {impulse:6.1f}    {row[0]}   {row[1]}          {row[2]}   {row[3]}")
+    return 0
+
+
+def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, float]:
+    """``(label, t, x, xdot, L_y)`` of the run ``args.from_run`` at ``args.at``: the simulator's true CoM along x,
+    its velocity and the centroidal angular momentum about y at the first logged tick at or after that time
+    (label: the event's name in brackets, or empty); a `CaptureError` where the run is not ``args.name``'s, or
+    the time is not in it."""
+    from upright.capture import CaptureError
+    from upright.replay import ReplayError, load_run
+
+    try:
+        run = load_run(args.from_run)
+    except ReplayError as exc:
+        raise CaptureError(str(exc)) from None
+    robot = run.scenario.get("robot")
+    robot_name = robot.get("name") if isinstance(robot, dict) else None
+    if robot_name != args.name:
+        raise CaptureError(f"{args.from_run}: the run is of {robot_name!r}, not {args.name!r}")
+    if args.at in run.events:
+        when = run.events[args.at]
+        if when is None:
+            raise CaptureError(f"{args.from_run}: the run has no {args.at} event")
+        label = f" ({args.at})"
+    else:
+        try:
+            when = float(args.at)
+        except ValueError:
+            raise CaptureError(f"--at must be a time (s) or one of {', '.join(run.events)}, got {args.at!r}") from None
+        label = ""
+    import numpy as np
+
+    t = run.log["t"]
+    if not t[0] <= when <= t[-1]:
+        raise CaptureError(f"--at {args.at}: the run covers {t[0]:.3f} to {t[-1]:.3f} s")
+    k = int(np.searchsorted(t, when - 1e-9))
+    log = run.log
+    return label, float(t[k]), float(log["com"][k, 0]), float(log["com_velocity"][k, 0]), float(log["cam"][k, 1])
+
+
+def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: float, cam: float) -> int:
+    """Print the least trunk excursion from a run's state (`_capture_run`)."""
+    from upright.capture import least_trunk_excursion
+
+    xi = model.dcm(x, xdot)
+    rec = least_trunk_excursion(model, xi, cam)
+    bound = f"{math.degrees(rec.peak_angle):.1f} deg" if rec.feasible else "none within 90 deg"
+    print(f"from the run at {t:.3f} s{label}: CoM x {x:+.3f} m, {xdot:+.3f} m/s, DCM {xi:+.3f} m, L_y {cam:+.2f} N m s")
+    print(f"least trunk excursion that recovers it without a step (upright.capture): {bound}")
     return 0
 
 
