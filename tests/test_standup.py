@@ -134,10 +134,57 @@ def test_with_the_wall_near_the_bent_arms_let_go_at_the_switch(tmp_path: Path) -
     """The nominal wall lets the arms straighten to the 40 degree threshold before (17) fires (asserted in
     `test_every_scenario_stands_up`). With the wall at 0.7 m and the hands at 1.1 m the arms start 76 degrees
     from straight and bend further while the trunk pitches: the hands let go at the switch instead."""
-    overrides = ["scene.wall_distance=0.7", "initial.hand_height=1.1", "initial.com_x=0.27", "run.duration=0.9"]
-    ev = run_scenario(load_scenario("wall", overrides), tmp_path, video=False, plots=False).metrics.events
+    overrides = ["scene.wall_distance=0.7", "initial.hand_height=1.1", "initial.com_x=0.27", "run.duration=1.4"]
+    result = run_scenario(load_scenario("wall", overrides), tmp_path, video=False, plots=False)
+    ev = result.metrics.events
     assert ev.detach_cause == {"left_hand": "switch", "right_hand": "switch"}
     assert ev.switch is not None and ev.hand_detach_left == ev.hand_detach_right == ev.switch
+    # An arm let go at the switch returns in posture_time (1 s), not in the scenario's arm_return_time (0.45 s).
+    k = int(np.searchsorted(result.log["t"], ev.switch + 0.5))
+    assert np.abs(_right_arm(result)[0][k] - _right_arm(result)[1]).max() > 0.1
+
+
+def _right_arm(result) -> tuple[np.ndarray, np.ndarray]:
+    """The right arm's commanded joints per tick (``joint_cmd``) and its standing pose."""
+    spec = get_robot_spec("talos")
+    names = [name for name in spec.actuated_joints if name.startswith("arm_right_")]
+    standing = np.array([spec.standing_pose.get(name, 0.0) for name in names])
+    return result.log["joint_cmd"][:, [spec.actuated_joints.index(n) for n in names]], standing
+
+
+def _arm_return(result, released: float) -> float:
+    """How long after ``released`` (s) the right arm's commanded joints (``joint_cmd``) reach the standing pose
+    (to 1e-9 rad): the end of its return ramp."""
+    cmd, standing = _right_arm(result)
+    t = result.log["t"]
+    there = np.flatnonzero((np.abs(cmd - standing).max(axis=1) < 1e-9) & (t > released))
+    assert there.size, "the arm never reached the standing pose"
+    return float(t[there[0]] - released)
+
+
+def test_an_arm_let_go_at_the_singularity_with_the_dcm_outside_returns_in_arm_return_time(tmp_path: Path) -> None:
+    """From the far wall (1.10 m, CoM 0.22 m) the hands let go at the singularity with the DCM 0.15 m ahead of the
+    feet centre, outside the polygon shrunk by x_off: each arm's reference then reaches the standing pose in
+    ``strategy.arm_return_time`` (the scenario's 0.45 s, or as set). At the default start the DCM is inside
+    (0.04 m) when they let go, and the arms return in posture_time (1 s), as after the switch (above)."""
+    far = ["initial.com_x=0.22", "scene.wall_distance=1.10", "run.duration=1.0"]
+    cases: list[tuple[list[str], float | None]] = [
+        (far, 0.45),
+        ([*far, "strategy.arm_return_time=0.3"], 0.3),
+        (["run.duration=1.0"], None),
+    ]
+    for overrides, expected in cases:
+        result = run_scenario(load_scenario("wall", overrides), tmp_path, video=False, plots=False)
+        ev = result.metrics.events
+        assert ev.detach_cause == {"left_hand": "singularity", "right_hand": "singularity"}
+        assert ev.hand_detach_right is not None
+        k = int(np.searchsorted(result.log["t"], ev.hand_detach_right))
+        assert (result.log["dcm_estimate"][k, 0] > 0.1) == (expected is not None)
+        if expected is not None:
+            assert _arm_return(result, ev.hand_detach_right) == pytest.approx(expected, abs=0.002)
+        else:  # 0.5 s later still on its way (the robot settles before the 1 s, and the standing posture takes over)
+            k = int(np.searchsorted(result.log["t"], ev.hand_detach_right + 0.5))
+            assert np.abs(_right_arm(result)[0][k] - _right_arm(result)[1]).max() > 0.1
 
 
 def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Path) -> None:
@@ -223,8 +270,10 @@ def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path:
     """After the hands let go, Talos's shoulders sit at their torque bound and cannot execute the arm motion of
     the (kinematic) CAM optimizer: with the arms adjusted (the paper's set, `cam.arms = true`) the arms held
     out overload the waist joint `torso_2`, which folds the trunk onto its 0.785 rad joint limit. The waist-only
-    optimizer with (9) weighted (the wall scenario's `[cam]`) keeps the trunk within 0.2 rad of upright."""
-    short = ["run.duration=1.3"]
+    optimizer with (9) weighted (the wall scenario's `[cam]`) keeps the trunk within 0.2 rad of upright. (Both with
+    the arms let go returning in posture_time, 1 s, as the optimizer's arms do: with the scenario's quicker
+    `strategy.arm_return_time` the waist flexes to 0.43 rad, still 0.35 rad off its limit.)"""
+    short = ["run.duration=1.3", "strategy.arm_return_time=1.0"]
     joint = 7 + get_robot_spec("talos").actuated_joints.index("torso_2_joint")
     paper = run_scenario(load_scenario("wall", [*short, "cam.arms=true", "cam.weight=-1"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip

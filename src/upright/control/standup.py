@@ -121,6 +121,15 @@ class StandUpConfig:
         hand_release_time: duration of a hand's release ramp (s).
         seat_release_time: duration of the seat surfaces' release ramp at seat-off (s).
         posture_time: time for the torso, waist and free-arm references to reach the standing pose (s).
+        arm_return_time: the same for an arm whose hand let go at the singularity while the DCM lies outside
+            the support polygon shrunk by x_off (where (20) acts) (s); None: ``posture_time``. Beyond the paper:
+            that arm is straight out in front and the robot must still be kept from falling forward. With both
+            hands off the wall Talos's waist cannot hold its upper body with the arms out (the static torque at
+            ``torso_2`` is 91-103 N m from the wall at 1.10 m, CoM 0.22 m, against 58.5 at 75 % of its effort;
+            6-10 N m with the arms down) and the upper body folds toward the waist's limit; the arms brought
+            down sooner, Talos falls less often from there (measured on sweeps, see the README). An arm let go
+            with the DCM inside, or at the switch, keeps ``posture_time`` (a quick swing there drove the DCM
+            back to the heels: wall at 1.015 m, CoM 0.17 m).
         settle_speed: CoM speed below which the robot counts as still (m/s); 0.05 at Talos's size.
         settle_time: how long it must stay still with the DCM inside the shrunk polygon (s).
         x_off_ratio, x_th_ratio: x_off and x_th of (17) and (20) as fractions of x_cor (paper: 0.02 and 0.05
@@ -162,7 +171,8 @@ class StandUpConfig:
     The fields of `SIZE_SCALED` left at None take their Talos value scaled to the robot (`sized`): lengths
     by the length scale s = standing CoM height / Talos's (`REFERENCE_COM_HEIGHT`), times and speeds by its
     square root, as a pendulum's (b = sqrt(z/g)); K, an acceleration, stays. For G1 s = 0.79, for iCub 0.54.
-    The ramps' durations (release times, ``posture_time``, ``settle_time``) are chosen, not scaled.
+    The ramps' durations (release times, ``posture_time``, ``arm_return_time``, ``settle_time``) are chosen, not
+    scaled.
     """
 
     push_start: float = 0.1
@@ -174,6 +184,7 @@ class StandUpConfig:
     hand_release_time: float = 0.05
     seat_release_time: float = 0.1
     posture_time: float = 1.0
+    arm_return_time: float | None = None
     settle_speed: float | None = None
     settle_time: float = 0.2
     x_off_ratio: float = 0.25
@@ -340,6 +351,7 @@ class StandUp:
         self._plan_t = 0.0
         self._still_since: float | None = None
         self._released_at: dict[str, float] = {}
+        self._arm_return_time: dict[str, float] = {}  # s, per released hand: `StandUpConfig.arm_return_time`
         self._arm_start: dict[str, np.ndarray] = {}
         self._hands = [h.name for h in robot.spec.hands]
         self._hand_side = dict(zip(self._hands, ("left", "right"), strict=True))  # the spec's (left, right) order
@@ -379,7 +391,10 @@ class StandUp:
                 if hand in self.wbc.contacts and hand not in self._released_at:
                     q_elbow = terms.q[7 + self._elbow[hand]]
                     if abs(q_elbow - self.robot.spec.elbow_straight) < self._elbow_threshold[hand]:
-                        self._release(hand, t, terms, "singularity")
+                        quick = cfg.arm_return_time
+                        outside = abs(float(xi[0])) > self.x_cor - self.x_off  # where (20) acts
+                        back = quick if outside and quick is not None else cfg.posture_time
+                        self._release(hand, t, terms, "singularity", back)
             if dcm.switch_condition(float(xi[0]), v_switch, 0.0, self.alpha):  # (17)
                 self._start_rising(t, xi, v, terms)
         if self.phase is Phase.RISING:
@@ -518,9 +533,11 @@ class StandUp:
         )
         return reference, sol
 
-    def _release(self, hand: str, t: float, terms: ModelTerms, cause: str) -> None:
+    def _release(self, hand: str, t: float, terms: ModelTerms, cause: str, return_time: float) -> None:
+        """Let ``hand`` go; its arm's reference then returns to the standing pose in ``return_time`` (s)."""
         self.wbc.release(hand, t, self.config.hand_release_time)
         self._released_at[hand] = t
+        self._arm_return_time[hand] = return_time
         self._arm_start[hand] = terms.q[7:][self._arm_joints[hand]].copy()
         self.events[f"hand_detach_{self._hand_side[hand]}"] = t
         self.detach_cause[hand] = cause
@@ -544,7 +561,7 @@ class StandUp:
         self._plan_t = t
         for hand in self._hands:
             if hand in self.wbc.contacts and hand not in self._released_at:
-                self._release(hand, t, terms, "switch")
+                self._release(hand, t, terms, "switch", self.config.posture_time)
         for seat in self._seat:
             self.wbc.release(seat, t, self.config.seat_release_time, lift=True)  # the thighs are to lift
         if self._seat:
@@ -609,7 +626,7 @@ class StandUp:
         posture = joints, joint_vel, joint_acc = np.empty(n), np.empty(n), np.empty(n)
         _along(self.q0[7:], self._standing, self._joint_indices, s, ds, dds, posture)
         for hand, t_r in self._released_at.items():  # a released arm from where it let go
-            sa, dsa, ddsa = quintic(t, t_r, cfg.posture_time)
+            sa, dsa, ddsa = quintic(t, t_r, self._arm_return_time[hand])
             _along(self._arm_start[hand], self._standing, self._arm_joints[hand], sa, dsa, ddsa, posture)
         seated = any(seat in self.wbc.contacts for seat in self._seat)
         free_base = seated and self.phase is not Phase.BALANCE

@@ -196,6 +196,7 @@ class Scenario:
             ("observer.velocity_gain", self.observer.velocity_gain, 0.0, 1000.0, True, False),
             ("observer.position_gain", self.observer.position_gain, 0.0, 1000.0, True, False),
             ("strategy.posture_time", st.posture_time, 0.0, 10.0, True, False),
+            ("strategy.arm_return_time", st.arm_return_time, 0.0, 10.0, True, False),
             ("strategy.settle_speed", st.settle_speed, 0.0, 1.0, True, False),
             ("strategy.settle_time", st.settle_time, 0.0, 5.0, False, False),
             ("strategy.x_off_ratio", st.x_off_ratio, 0.0, 1.0, False, True),
