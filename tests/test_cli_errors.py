@@ -159,7 +159,10 @@ def test_two_concurrent_runs_on_one_directory(tmp_path: Path) -> None:
 
 def test_ctrl_c_leaves_nothing_that_looks_finished(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    proc = _popen("run", "wall", "--no-video", "--no-plots", "--set", "run.duration=5.0", "--out", str(out))
+    # 30 s simulated (about 20 s of a free core) so that the interrupt lands inside the simulation even when a
+    # busy host holds this test back: with 5 s (3.3 s of a core) a loaded run ended first and the interrupt hit
+    # the interpreter's shutdown (exit -2).
+    proc = _popen("run", "wall", "--no-video", "--no-plots", "--set", "run.duration=30.0", "--out", str(out))
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob(".run.tmp-*")) and time.monotonic() < deadline:
         time.sleep(0.02)
