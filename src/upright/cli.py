@@ -373,6 +373,8 @@ def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, fl
     its velocity and the centroidal angular momentum about y at the first logged tick at or after that time
     (label: the event's name in brackets, or empty); a `CaptureError` where the run is not ``args.name``'s, or
     the time is not in it."""
+    import numpy as np
+
     from upright.capture import CaptureError
     from upright.replay import ReplayError, load_run
 
@@ -395,8 +397,6 @@ def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, fl
         except ValueError:
             raise CaptureError(f"--at must be a time (s) or one of {', '.join(run.events)}, got {args.at!r}") from None
         label = ""
-    import numpy as np
-
     t = run.log["t"]
     if not t[0] <= when <= t[-1]:
         raise CaptureError(f"--at {args.at}: the run covers {t[0]:.3f} to {t[-1]:.3f} s")

@@ -125,7 +125,7 @@ class StandUpConfig:
             the support polygon shrunk by x_off (where (20) acts) (s); None: ``posture_time``. Beyond the paper:
             that arm is straight out in front and the robot must still be kept from falling forward. With both
             hands off the wall Talos's waist cannot hold its upper body with the arms out (the static torque at
-            ``torso_2`` is 91-103 N m from the wall at 1.10 m, CoM 0.22 m, against 58.5 at 75 % of its effort;
+            ``torso_2`` is 91-103 N m from the wall at 1.10 m, CoM 0.21 m, against 58.5 at 75 % of its effort;
             6-10 N m with the arms down) and the upper body folds toward the waist's limit; the arms brought
             down sooner, Talos falls less often from there (measured on sweeps, see the README). An arm let go
             with the DCM inside, or at the switch, keeps ``posture_time`` (a quick swing there drove the DCM
