@@ -85,6 +85,9 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("capture: bad impulses", lambda t: ["capture", "talos", "--impulses", "3,x"],
      "--impulses must be numbers separated by commas"),
     ("capture: negative impulse", lambda t: ["capture", "talos", "--impulses", "-3"], "--impulses must be > 0"),
+    ("capture: --at alone", lambda t: ["capture", "talos", "--at", "switch"], "--at needs --from RUN_DIR"),
+    ("capture: --from with shoves", lambda t: ["capture", "talos", "--from", str(t), "--impulses", "30"],
+     "--from bounds a run's state: it takes no --impulses or --lever"),
 ]  # fmt: skip
 
 

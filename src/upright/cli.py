@@ -37,6 +37,7 @@ if typing.TYPE_CHECKING:
     from upright.capture import Flywheel
 
 EXIT_USAGE = 2
+DEFAULT_IMPULSES = "10,15,20,25,30,35,40"  # N s, the shoves `upright capture` tries
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command whose reader went away
 
@@ -64,7 +65,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     capture.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
     capture.add_argument(
-        "--impulses", default="10,15,20,25,30,35,40", metavar="N_S,...", help="shoves to try (N s, comma-separated)"
+        "--impulses",
+        default=None,
+        metavar="N_S,...",
+        help="shoves to try (N s, comma-separated; default: 10,15,20,25,30,35,40)",
     )
     capture.add_argument(
         "--cop-margin", type=float, default=0.01, metavar="M", help="the soles' CoP margin (m; default: 0.01)"
@@ -86,7 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     capture.add_argument(
         "--at",
-        default="switch",
+        default=None,
         metavar="T|EVENT",
         help="with --from: a time (s) or an event of the run (push_start, hand_detach_left, hand_detach_right, "
         "seat_off, switch, settled; default: switch)",
@@ -334,8 +338,12 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
 
+    if args.from_run is not None and (args.impulses is not None or args.lever is not None):
+        raise CaptureError("--from bounds a run's state: it takes no --impulses or --lever")
+    if args.from_run is None and args.at is not None:
+        raise CaptureError("--at needs --from RUN_DIR")
     try:
-        impulses = [float(x) for x in args.impulses.split(",")]
+        impulses = [float(x) for x in (args.impulses or DEFAULT_IMPULSES).split(",")]
     except ValueError:
         raise CaptureError(f"--impulses must be numbers separated by commas, got {args.impulses!r}") from None
     if not impulses or min(impulses) <= 0.0 or not 0.0 <= args.cop_margin < 0.05:
@@ -386,20 +394,21 @@ def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, fl
     robot_name = robot.get("name") if isinstance(robot, dict) else None
     if robot_name != args.name:
         raise CaptureError(f"{args.from_run}: the run is of {robot_name!r}, not {args.name!r}")
-    if args.at in run.events:
-        when = run.events[args.at]
+    at = args.at or "switch"
+    if at in run.events:
+        when = run.events[at]
         if when is None:
-            raise CaptureError(f"{args.from_run}: the run has no {args.at} event")
-        label = f" ({args.at})"
+            raise CaptureError(f"{args.from_run}: the run has no {at} event")
+        label = f" ({at})"
     else:
         try:
-            when = float(args.at)
+            when = float(at)
         except ValueError:
-            raise CaptureError(f"--at must be a time (s) or one of {', '.join(run.events)}, got {args.at!r}") from None
+            raise CaptureError(f"--at must be a time (s) or one of {', '.join(run.events)}, got {at!r}") from None
         label = ""
     t = run.log["t"]
     if not t[0] <= when <= t[-1]:
-        raise CaptureError(f"--at {args.at}: the run covers {t[0]:.3f} to {t[-1]:.3f} s")
+        raise CaptureError(f"--at {at}: the run covers {t[0]:.3f} to {t[-1]:.3f} s")
     k = int(np.searchsorted(t, when - 1e-9))
     log = run.log
     return label, float(t[k]), float(log["com"][k, 0]), float(log["com_velocity"][k, 0]), float(log["cam"][k, 1])
