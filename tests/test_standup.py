@@ -140,8 +140,7 @@ def test_with_the_wall_near_the_bent_arms_let_go_at_the_switch(tmp_path: Path) -
     assert ev.detach_cause == {"left_hand": "switch", "right_hand": "switch"}
     assert ev.switch is not None and ev.hand_detach_left == ev.hand_detach_right == ev.switch
     # An arm let go at the switch returns in posture_time (1 s), not in the scenario's arm_return_time (0.45 s).
-    k = int(np.searchsorted(result.log["t"], ev.switch + 0.5))
-    assert np.abs(_right_arm(result)[0][k] - _right_arm(result)[1]).max() > 0.1
+    assert _arm_from_standing(result, ev.switch + 0.5) > 0.1
 
 
 def _right_arm(result) -> tuple[np.ndarray, np.ndarray]:
@@ -150,6 +149,12 @@ def _right_arm(result) -> tuple[np.ndarray, np.ndarray]:
     names = [name for name in spec.actuated_joints if name.startswith("arm_right_")]
     standing = np.array([spec.standing_pose.get(name, 0.0) for name in names])
     return result.log["joint_cmd"][:, [spec.actuated_joints.index(n) for n in names]], standing
+
+
+def _arm_from_standing(result, t: float) -> float:
+    """How far (rad, the largest joint) the right arm's commanded joints are from the standing pose at ``t`` (s)."""
+    cmd, standing = _right_arm(result)
+    return float(np.abs(cmd[int(np.searchsorted(result.log["t"], t))] - standing).max())
 
 
 def _arm_return(result, released: float) -> float:
@@ -183,8 +188,7 @@ def test_an_arm_let_go_at_the_singularity_with_the_dcm_outside_returns_in_arm_re
         if expected is not None:
             assert _arm_return(result, ev.hand_detach_right) == pytest.approx(expected, abs=0.002)
         else:  # 0.5 s later still on its way (the robot settles before the 1 s, and the standing posture takes over)
-            k = int(np.searchsorted(result.log["t"], ev.hand_detach_right + 0.5))
-            assert np.abs(_right_arm(result)[0][k] - _right_arm(result)[1]).max() > 0.1
+            assert _arm_from_standing(result, ev.hand_detach_right + 0.5) > 0.1
 
 
 def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Path) -> None:
