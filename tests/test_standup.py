@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from upright.metrics import tilt_degrees
 from upright.robots import get_robot_spec
 from upright.scenarios import load_scenario, scenario_names
 from upright.scenarios.run import run_scenario
@@ -191,6 +192,28 @@ def test_an_arm_let_go_at_the_singularity_with_the_dcm_outside_returns_in_arm_re
             assert _arm_from_standing(result, ev.hand_detach_right + 0.5) > 0.1
 
 
+def test_the_vertical_force_weighted_5x_keeps_the_far_lean_s_base_under_the_fall_tilt(tmp_path: Path) -> None:
+    """From the far wall (1.10 m, CoM 0.22 m), where the hands let go with the DCM beyond the toes: with the
+    wrench QP's force weights equal (as printed) the base tilts past the 45 degree fall criterion 1.0-1.2 s
+    into the run (48 degrees at 1.17 s); with the wall's vertical weight of 5 it stays under 40 and the robot
+    has settled by 1.3 s."""
+    far = ["initial.com_x=0.22", "scene.wall_distance=1.10", "run.duration=1.3"]
+    runs = {
+        weight: run_scenario(
+            load_scenario("wall", [*far, f"wbc.qp.force_weight=[1.0, 1.0, {weight}]"]),
+            tmp_path / str(weight),
+            video=False,
+            plots=False,
+        )
+        for weight in (1.0, 5.0)
+    }
+    tilt = {weight: float(tilt_degrees(run.log["q"]).max()) for weight, run in runs.items()}
+    assert load_scenario("wall").wbc.qp.force_weight == (1.0, 1.0, 5.0)
+    assert tilt[1.0] > 45.0 and tilt[5.0] < 40.0, tilt
+    settled = runs[5.0].metrics.events.settled
+    assert settled is not None and settled < 1.3
+
+
 def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Path) -> None:
     """With noisy, delayed sensors, log.npz keeps the truth in q, v, com, dcm and what the controller saw in
     *_measured; far from the edge (wall-50n) the verdict does not depend on the noise seed."""
@@ -212,11 +235,13 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     """Wall, CoM 0.25 m: (16)-(17) with the observer's VRP (as printed) fire while the hands' push is still in
     it; the hands let go at the switch with a DCM the feet cannot bring back, and Talos falls forward. With the
     VRP clamped to what the feet can hold (the wall scenario's setting) the push goes on until the elbows
-    reach the singularity, and it stands up. (Both on the paper's wrench QP through the rise, every joint's
-    torque row (22), its fixed elbow threshold and its CAM optimizer: with the scenario's, or with only its
-    balance from the switch on, the paper's switch stands up there too, see the README.)"""
+    reach the singularity, and it stands up. (Both on the paper's wrench QP through the rise, its equal force
+    weights and every joint's torque row (22), its fixed elbow threshold and its CAM optimizer: with the
+    scenario's, or with only its balance from the switch on, the paper's switch stands up there too, see the
+    README.)"""
     start = ["initial.com_x=0.25", "wbc.free_joint_torque_rows=true", "strategy.elbow_extension=0", "cam.weight=-1",
-             "cam.arms=true", "strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing"]  # fmt: skip
+             "cam.arms=true", "strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing",
+             "wbc.qp.force_weight=[1.0, 1.0, 1.0]"]  # fmt: skip
     paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip
     feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
