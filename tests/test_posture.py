@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -14,15 +16,21 @@ from upright.posture import (
     SeatEdge,
     SeatPlane,
     _hard_tasks,
+    base_pitch,
+    base_pitched,
     chair_sit_posture,
     wall_lean_posture,
 )
 
 
-def _check_lean(talos: RobotModel, wall: float, height: float, com_x: float) -> None:
+def _check_lean(
+    talos: RobotModel, wall: float, height: float, com_x: float, max_base_tilt: float | None = None
+) -> PostureSolution:
     """The wall lean at these targets converges within the joint limits, with the CoM, both hands (0.6 m apart)
     and both soles (where they stand) on their targets."""
-    solution = wall_lean_posture(talos, wall_distance=wall, hand_height=height, hand_spacing=0.6, com_x=com_x)
+    solution = wall_lean_posture(
+        talos, wall_distance=wall, hand_height=height, hand_spacing=0.6, com_x=com_x, max_base_tilt=max_base_tilt
+    )
     assert solution.converged and solution.max_residual < 1e-6
     q = solution.q
     assert np.all(q[7:] >= talos.position_lower) and np.all(q[7:] <= talos.position_upper)
@@ -36,6 +44,7 @@ def _check_lean(talos: RobotModel, wall: float, height: float, com_x: float) -> 
         np.testing.assert_allclose(
             talos.frame_placement(q, sole.name).homogeneous, talos.frame_placement(q0, sole.name).homogeneous, atol=1e-6
         )
+    return solution
 
 
 def test_wall_lean_meets_every_target_within_limits(talos: RobotModel) -> None:
@@ -47,6 +56,25 @@ def test_a_lean_near_the_straight_arm_is_found(talos: RobotModel) -> None:
     straight singularity and cycle 3.4 mm short of the hands' targets; the Levenberg-Marquardt refinement
     reaches them."""
     _check_lean(talos, wall=0.935, height=1.25, com_x=0.17)
+
+
+def test_a_lean_at_the_arms_reach_is_solved_again_with_the_base_pitched_as_asked(talos: RobotModel) -> None:
+    """From the wall at 1.05 m with the CoM 0.12 m ahead the posture found pitches the base 43.8 degrees forward,
+    1.2 from the fall criterion; with ``max_base_tilt`` 35 degrees the same targets are met with the base tilted
+    exactly that from the vertical, forward (its yaw about the vertical is left to the posture), and a lean whose
+    posture pitches less (the wall scenario's default, 10.9 degrees) keeps the posture found, to the bit."""
+    cap = math.radians(35.0)
+    found = _check_lean(talos, wall=1.05, height=1.25, com_x=0.12)
+    assert math.degrees(base_pitch(talos, found.q)) == pytest.approx(43.8, abs=0.05)
+    pitched = _check_lean(talos, wall=1.05, height=1.25, com_x=0.12, max_base_tilt=cap)
+    rotation = talos.frame_placement(pitched.q, talos.base_link).rotation
+    np.testing.assert_allclose(rotation.T @ [0.0, 0.0, 1.0], base_pitched(cap), atol=1e-6)
+    assert rotation[2, 2] == pytest.approx(math.cos(cap), abs=1e-6)
+    assert base_pitch(talos, pitched.q) == pytest.approx(cap, abs=1e-3)  # forward, a yaw of 0.3 degrees aside
+    default = _check_lean(talos, wall=0.975, height=1.25, com_x=0.23)
+    assert math.degrees(base_pitch(talos, default.q)) == pytest.approx(10.9, abs=0.05)
+    unchanged = _check_lean(talos, wall=0.975, height=1.25, com_x=0.23, max_base_tilt=cap)
+    np.testing.assert_array_equal(unchanged.q, default.q)
 
 
 def test_unreachable_wall_is_refused_with_the_task_that_fails(talos: RobotModel) -> None:

@@ -24,7 +24,7 @@ Levenberg-Marquardt refinement on the hard tasks alone takes over from where it 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import daqp
 import numpy as np
@@ -314,24 +314,62 @@ def _refine(
 
 
 def wall_lean_posture(
-    robot: RobotModel, *, wall_distance: float, hand_height: float, hand_spacing: float, com_x: float
+    robot: RobotModel,
+    *,
+    wall_distance: float,
+    hand_height: float,
+    hand_spacing: float,
+    com_x: float,
+    max_base_tilt: float | None = None,
 ) -> PostureSolution:
     """Feet where they stand, both hands on a wall whose face is the plane x = ``wall_distance``, CoM at
     x = ``com_x`` (m, world). The hands are at height ``hand_height``, ``hand_spacing`` apart along y, each
-    sphere touching the wall. Raises `PostureError` when the targets cannot be met."""
+    sphere touching the wall. Raises `PostureError` when the targets cannot be met.
+
+    With ``max_base_tilt`` (rad): where the posture found tilts the base further forward than that, or where
+    none is found, the targets are solved again with the base pitched forward by exactly ``max_base_tilt``
+    (`base_pitched`; from the posture found, else from standing): the leans at the arms' reach, where the
+    posture found pitches the base to within a few degrees of the fall criterion and the push's first tenth of
+    a second pitches it past. When that second solve does not converge the posture found stands (or its
+    `PostureError`)."""
     q0 = robot.standing_configuration()
     soles = {s.name: robot.frame_placement(q0, s.name) for s in robot.spec.soles}
     hands = {}
     for hand, sign in zip(robot.spec.hands, (1.0, -1.0), strict=True):
         hands[hand.name] = np.array([wall_distance - hand.radius, sign * 0.5 * hand_spacing, hand_height])
     targets = PostureTargets(soles=soles, hands=hands, com=np.array([com_x, 0.0, 0.0]), posture=q0)
-    return _solved(
-        robot,
-        targets,
-        q0,
+    what = (
         f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM at "
-        f"x = {com_x} m",
+        f"x = {com_x} m"
     )
+    if max_base_tilt is None:
+        return _solved(robot, targets, q0, what)
+    try:
+        found: PostureSolution | PostureError = _solved(robot, targets, q0, what)
+    except PostureError as exc:
+        found = exc
+    if isinstance(found, PostureSolution) and base_pitch(robot, found.q) <= max_base_tilt + 1e-9:
+        return found
+    pitched = replace(targets, vertical={robot.base_link: base_pitched(max_base_tilt)})
+    second = solve_posture(robot, pitched, found.q if isinstance(found, PostureSolution) else q0)
+    if second.converged:
+        return second
+    if isinstance(found, PostureError):
+        raise found
+    return found
+
+
+def base_pitched(pitch: float) -> np.ndarray:
+    """The axis of the base frame that points straight up (a `PostureTargets.vertical` task) when the base is
+    pitched forward, about the world's y axis, by ``pitch`` (rad): ``R_y(pitch)^T z``. The task fixes the base's
+    tilt from the vertical and leaves its yaw about the vertical free."""
+    return np.array([-math.sin(pitch), 0.0, math.cos(pitch)])
+
+
+def base_pitch(robot: RobotModel, q: np.ndarray) -> float:
+    """How far forward (rad, toward +x) the base's z axis leans from the vertical in posture ``q``, signed."""
+    z = robot.frame_placement(q, robot.base_link).rotation[:, 2]
+    return math.atan2(float(z[0]), float(z[2]))
 
 
 def _solved(robot: RobotModel, targets: PostureTargets, start: np.ndarray, what: str) -> PostureSolution:

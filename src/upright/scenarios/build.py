@@ -132,6 +132,7 @@ def _posture(
             hand_height=i.hand_height,
             hand_spacing=i.hand_spacing,
             com_x=i.com_x,
+            max_base_tilt=None if i.max_base_tilt is None else math.radians(i.max_base_tilt),
         )
     except PostureError as exc:
         hint = ""

@@ -26,6 +26,7 @@ from upright.control.observer import ObserverConfig
 from upright.control.standup import StandUpConfig
 from upright.control.wbc import WbcConfig
 from upright.errors import UprightError
+from upright.metrics import MAX_TILT_FALL
 from upright.ranges import out_of_range
 from upright.sim.scene import SCENES, ChairScene, Scene, WallScene
 from upright.sim.simulator import SensorConfig
@@ -79,7 +80,10 @@ class InitialSection:
     feet as the CoM; searched along the armrests like ``hand_x``); None: where they go sitting flat. Perched, the
     pelvis is on the seat's front edge ahead of the CoM, the trunk reclined: the push's forward force at the
     feet, below the CoM, pitches the body backward, and the hands' weight behind the CoM pitches it forward again,
-    the more the further the CoM is behind the feet (beyond the paper). `SCENE_KEYS` says which keys each scene reads:
+    the more the further the CoM is behind the feet (beyond the paper). ``max_base_tilt`` (deg): on a wall, where
+    the posture found pitches the base further forward than that (the leans at the arms' reach), or none is found,
+    the base's pitch is imposed at that value and the posture solved again (`upright.posture.wall_lean_posture`;
+    beyond the paper, which gives no posture); None: the posture found. `SCENE_KEYS` says which keys each scene reads:
     a scenario that sets one its scene does not read is refused."""
 
     SCENE_KEYS: ClassVar[dict[str, type[WallScene] | type[ChairScene]]] = {
@@ -91,6 +95,7 @@ class InitialSection:
         "forearms_vertical": ChairScene,
         "perch": ChairScene,
         "perch_hand_ratio": ChairScene,
+        "max_base_tilt": WallScene,
     }
 
     com_x: float = 0.2
@@ -102,6 +107,7 @@ class InitialSection:
     forearms_vertical: bool = True
     perch: bool = True
     perch_hand_ratio: float | None = None
+    max_base_tilt: float | None = None
 
 
 @dataclass(frozen=True)
@@ -172,6 +178,7 @@ class Scenario:
             ("initial.hand_x", i.hand_x, -1.0, 1.0, False, False),
             ("initial.hand_x_search", i.hand_x_search, 0.0, 0.5, False, False),
             ("initial.perch_hand_ratio", i.perch_hand_ratio, 0.0, 3.0, False, False),
+            ("initial.max_base_tilt", i.max_base_tilt, 0.0, MAX_TILT_FALL, True, False),
             *(range_ for kind in ("feet", "hands", "seat") for range_ in _contact_ranges(kind, getattr(c, kind))),
             ("strategy.standing_cop_margin", st.standing_cop_margin, -1.0, 0.06, False, True),
             ("strategy.push_start", st.push_start, 0.0, 10.0, False, False),
