@@ -342,21 +342,13 @@ def wall_lean_posture(
         f"no posture puts the hands on the wall at x = {wall_distance} m, height {hand_height} m with the CoM at "
         f"x = {com_x} m"
     )
-    if max_base_tilt is None:
-        return _solved(robot, targets, q0, what)
-    try:
-        found: PostureSolution | PostureError = _solved(robot, targets, q0, what)
-    except PostureError as exc:
-        found = exc
-    if isinstance(found, PostureSolution) and base_pitch(robot, found.q) <= max_base_tilt + 1e-9:
-        return found
-    pitched = replace(targets, vertical={robot.base_link: base_pitched(max_base_tilt)})
-    second = solve_posture(robot, pitched, found.q if isinstance(found, PostureSolution) else q0)
-    if second.converged:
-        return second
-    if isinstance(found, PostureError):
-        raise found
-    return found
+    found = solve_posture(robot, targets, q0)
+    if max_base_tilt is not None and not (found.converged and base_pitch(robot, found.q) <= max_base_tilt + 1e-9):
+        pitched = replace(targets, vertical={robot.base_link: base_pitched(max_base_tilt)})
+        second = solve_posture(robot, pitched, found.q if found.converged else q0)
+        if second.converged:
+            return second
+    return _converged(robot, found, what)
 
 
 def base_pitched(pitch: float) -> np.ndarray:
@@ -375,7 +367,11 @@ def base_pitch(robot: RobotModel, q: np.ndarray) -> float:
 def _solved(robot: RobotModel, targets: PostureTargets, start: np.ndarray, what: str) -> PostureSolution:
     """`solve_posture` from ``start``; `PostureError` ("``what``: <task> misses its target by ... mm") when it
     does not converge."""
-    solution = solve_posture(robot, targets, start)
+    return _converged(robot, solve_posture(robot, targets, start), what)
+
+
+def _converged(robot: RobotModel, solution: PostureSolution, what: str) -> PostureSolution:
+    """``solution`` when it converged, else the `PostureError` of `_solved`."""
     if not solution.converged:
         worst = max(solution.residuals, key=lambda k: solution.residuals[k])
         joints = solution.q[7:]
