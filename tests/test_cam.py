@@ -138,9 +138,12 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     joint_ref = q[7:].copy()
     joint_ref[arms] += 0.05  # the arms off their reference too
 
-    def step(weight: float):
-        opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper, CamConfig(weight=weight))
-        return opt.solve(terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3)
+    def step(weight: float, rising_weight: float | None = None, rising: bool = False):
+        config = CamConfig(weight=weight, rising_weight=rising_weight)
+        opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper, config)
+        return opt.solve(
+            terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3, rising=rising
+        )
 
     cfg = CamConfig()
     desired = np.concatenate(
@@ -163,6 +166,12 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     residuals = [step(weight).equality_residual for weight in (0.0, 0.01, 0.1, 1.0, 100.0)]
     assert all(a > b for a, b in zip(residuals, residuals[1:], strict=False))
     assert residuals[-1] < 0.01 * residuals[0] and step(-1.0).equality_residual < 1e-9
+    # rising_weight replaces a weighted (9)'s weight from the switch on, and only then; the equality stays
+    rise = step(0.0, rising_weight=w, rising=True)
+    np.testing.assert_allclose(np.concatenate([rise.base_angular_velocity, rise.arm_velocities]), closed, atol=1e-7)
+    push = step(0.0, rising_weight=w)
+    np.testing.assert_allclose(np.concatenate([push.base_angular_velocity, push.arm_velocities]), desired, atol=1e-9)
+    assert step(-1.0, rising_weight=w, rising=True).equality_residual < 1e-9
 
 
 def test_box_qp_equals_daqp_inside_and_at_the_limits() -> None:

@@ -196,8 +196,9 @@ def test_the_vertical_force_weighted_5x_keeps_the_far_lean_s_base_under_the_fall
     """From the far wall (1.10 m, CoM 0.22 m), where the hands let go with the DCM beyond the toes: with the
     wrench QP's force weights equal (as printed) the base tilts past the 45 degree fall criterion 1.0-1.2 s
     into the run (48 degrees at 1.17 s); with the wall's vertical weight of 5 it stays under 40 and the robot
-    has settled by 1.3 s."""
-    far = ["initial.com_x=0.22", "scene.wall_distance=1.10", "run.duration=1.3"]
+    has settled by 1.6 s (1.50 s; 0.98 s with (9) weighted as in the push through the rise, before
+    `cam.rising_weight`: the waist, folded onto its limit, comes back later)."""
+    far = ["initial.com_x=0.22", "scene.wall_distance=1.10", "run.duration=1.6"]
     runs = {
         weight: run_scenario(
             load_scenario("wall", [*far, f"wbc.qp.force_weight=[1.0, 1.0, {weight}]"]),
@@ -211,7 +212,7 @@ def test_the_vertical_force_weighted_5x_keeps_the_far_lean_s_base_under_the_fall
     assert load_scenario("wall").wbc.qp.force_weight == (1.0, 1.0, 5.0)
     assert tilt[1.0] > 45.0 and tilt[5.0] < 40.0, tilt
     settled = runs[5.0].metrics.events.settled
-    assert settled is not None and settled < 1.3
+    assert settled is not None and settled < 1.6
 
 
 def test_the_verdict_is_judged_on_the_truth_whatever_the_noise_seed(tmp_path: Path) -> None:
@@ -293,6 +294,23 @@ def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_
     np.testing.assert_allclose(tau[outside], (xi[outside] - edge) * log["com_wrench"][outside - 1, 2], rtol=1e-9)
     assert tau[outside].max() > 5.0  # N m
     assert not tau[log["phase"] < 2].any()  # (19): zero in the push
+
+
+def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> None:
+    """The paper's claim for its CAM optimizer (it supports the rise), at the wall's default start: with the
+    scenario's optimizer ((9) weighted 0.1 in the push, 0.01 from the switch on) Talos settles no later than
+    without an optimizer; with the push's weight kept through the rise it settles later than without (0.734
+    against 0.674 s): the waist keeps the forward pitch it took in the push, the base tilted more than the 10
+    degrees that count as upright, for 0.06 s after the CoM is over the feet."""
+    short = ["run.duration=1.5"]
+    variants = {"shipped": [], "push_weight": ["cam.rising_weight=0.1"], "none": ["strategy.use_cam=false"]}
+    settled = {}
+    for name, sets in variants.items():
+        run = run_scenario(load_scenario("wall", [*short, *sets]), tmp_path / name, video=False, plots=False)
+        settled[name] = run.metrics.events.settled
+    assert load_scenario("wall").cam.rising_weight == 0.01
+    assert None not in settled.values(), settled
+    assert settled["shipped"] <= settled["none"] < settled["push_weight"], settled
 
 
 def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path: Path) -> None:

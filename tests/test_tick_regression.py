@@ -22,13 +22,15 @@ from upright.scenarios.run import record
 DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
-# limit of all three takes the angular momentum into account, and the wall weights the QP's vertical force 5x.
+# limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, and
+# the wall weights (9) less from the switch on.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
         "strategy.cmp_limit=standing",
         "strategy.standing_cop_margin_from=standing",
         "strategy.cmp_momentum=false",
+        "cam.rising_weight=0.1",
     ],
     "chair": [
         "cam.weight=-1",

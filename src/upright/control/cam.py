@@ -101,21 +101,25 @@ class CamConfig:
     after the hands let go) the plan is a fiction and the arms held out load the waist joint.
     ``weight``: negative keeps (9) as an equality, as printed. A weight w >= 0 ((rad/s)^2 per (N m s)^2) makes
     (9) a cost ``w ||Abar_a xdot_a - (l_c^ref - Abar_u xdot_u^ref)||^2`` beside the posture's (10), beyond the
-    paper: the waist and arms then return toward their reference also where (9) alone would fix them."""
+    paper: the waist and arms then return toward their reference also where (9) alone would fix them.
+    ``rising_weight``: a weighted (9)'s weight from the switch on (None: ``weight`` throughout), beyond the
+    paper; a negative ``weight`` (the equality) holds throughout, whatever ``rising_weight``."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
     waist_rate_limit: float = 3.0
     arm_rate_limit: float = 3.0
     weight: float = -1.0
+    rising_weight: float | None = None
     arms: bool = True
     reference_kd: float = CamReferenceConfig.kd
     reference_kp: float = CamReferenceConfig.kp
 
-    @property
-    def equality(self) -> bool:
-        """(9) an equality (a negative weight), as printed."""
-        return self.weight < 0.0
+    def weight_of(self, rising: bool) -> float:
+        """(9)'s weight in the push (``rising`` false) or from the switch on; negative: the equality."""
+        if not rising or self.rising_weight is None or self.weight < 0.0:
+            return self.weight
+        return self.rising_weight
 
 
 @dataclass(frozen=True)
@@ -336,9 +340,13 @@ class CamOptimizer:
         joint_ref: np.ndarray,
         joint_velocity_ref: np.ndarray,
         dt: float,
+        *,
+        rising: bool = False,
     ) -> CamSolution:
-        """One step of the optimizer; ``adjusted_arms`` are joint indices (subset of ``free``) it may move."""
+        """One step of the optimizer; ``adjusted_arms`` are joint indices (subset of ``free``) it may move;
+        ``rising``: from the switch on (`CamConfig.weight_of`)."""
         c = self.config
+        weight = c.weight_of(rising)
         abar = self.abar(terms, contacts, free)
         layout = self._layout(free, adjusted_arms)
         adjusted, unchanged, arm_idx, limit = layout.adjusted, layout.unchanged, layout.arm_index, layout.limit
@@ -350,13 +358,13 @@ class CamOptimizer:
             rot_err, c.waist_gain, joint_ref, adjusted_arms, self.arm_positions, arm_idx, c.arm_gain, task,
         )  # fmt: skip
         relaxed = False
-        if c.equality:  # (9) an equality beside the rate limits
+        if weight < 0.0:  # (9) an equality beside the rate limits
             sense = np.concatenate([np.zeros(k), np.full(3, 5)]).astype(np.int32)
             bounds = (np.concatenate([limit, target]), np.concatenate([-limit, target]))
             x, _, flag, _ = daqp.solve(np.eye(k), -desired, a_a, *bounds, sense)
             relaxed = flag != 1
-        if not c.equality or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
-            w = RELAXED_CAM_WEIGHT if relaxed else c.weight
+        if weight >= 0.0 or relaxed:  # (9) a cost: as configured, or heavily where the equality conflicts
+            w = RELAXED_CAM_WEIGHT if relaxed else weight
             x = box_qp(*_weighted_cost(a_a, target, desired, w), limit, desired)
         x = np.asarray(x, dtype=float)
         n_arms = len(self.arm_joints)

@@ -505,6 +505,7 @@ class StandUp:
             planned.joint_positions,
             planned.joint_velocities,
             self.dt,
+            rising=self.phase is Phase.RISING,
         )
         joints, joint_vel, joint_acc = (
             planned.joint_positions.copy(),

@@ -198,6 +198,7 @@ class Scenario:
             ("cam.waist_rate_limit", self.cam.waist_rate_limit, 0.0, 100.0, True, False),
             ("cam.arm_rate_limit", self.cam.arm_rate_limit, 0.0, 100.0, True, False),
             ("cam.weight", self.cam.weight, -1.0, 1e6, False, False),
+            ("cam.rising_weight", self.cam.rising_weight, -1.0, 1e6, False, False),
             ("cam.reference_kd", self.cam.reference_kd, 0.0, 1000.0, False, False),
             ("cam.reference_kp", self.cam.reference_kp, 0.0, 10000.0, False, False),
             ("observer.velocity_gain", self.observer.velocity_gain, 0.0, 1000.0, True, False),
