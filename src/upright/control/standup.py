@@ -405,7 +405,7 @@ class StandUp:
         l_ref, tau_ref = self.cam_reference.update(rising, float(xi[0]), float(self._last_force[2]), self.dt)
         solution = None
         if cfg.use_cam and self.phase is not Phase.STANDING:
-            reference, solution = self._optimize_cam(t, terms, reference, l_ref)
+            reference, solution = self._optimize_cam(t, terms, reference, l_ref, rising)
             self._last_optimized = reference
         elif cfg.use_cam and self._last_optimized is not None:
             reference = self._return_to_posture(t, reference)
@@ -471,13 +471,14 @@ class StandUp:
         )
 
     def _optimize_cam(
-        self, t: float, terms: ModelTerms, planned: WbcReference, l_ref: np.ndarray
+        self, t: float, terms: ModelTerms, planned: WbcReference, l_ref: np.ndarray, rising: bool
     ) -> tuple[WbcReference, CamSolution]:
         """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
         `CamConfig.arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
         one in the command. The optimizer gives positions and rates; their acceleration feedforward is left at
         zero (differencing the QP's rates turns every change of regime of the CAM reference into a torque
-        spike), so the WBC follows them by its impedance."""
+        spike), so the WBC follows them by its impedance. ``rising``: from the switch on, as for the CAM
+        reference (`CamConfig.weight_of`)."""
         active = self.wbc.active_contact_names(t)
         free = self.wbc.free_joints(active)
         if planned.free_base:
@@ -505,7 +506,7 @@ class StandUp:
             planned.joint_positions,
             planned.joint_velocities,
             self.dt,
-            rising=self.phase is Phase.RISING,
+            rising=rising,
         )
         joints, joint_vel, joint_acc = (
             planned.joint_positions.copy(),
