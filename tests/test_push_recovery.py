@@ -105,17 +105,20 @@ def test_the_wall_rise_recovers_a_10_Ns_shove_in_every_direction(angle: int) -> 
 
 
 @pytest.mark.parametrize("at", [0.6, 0.8])
-def test_the_chair_rise_recovers_a_10_Ns_backward_shove_with_the_standing_margin_from_the_switch(at: float) -> None:
-    """The chair's rise (switch 0.41 s, settled 0.79 s unshoven) shoved 10 N s backward, toward the chair: with
-    the 1 cm CoP margin from the switch on (`strategy.standing_cop_margin_from = "rising"`, as shipped) it stands
-    still again with the feet flat; with the push's 3 cm until settled the base passes 45 degrees (1.17 s and
-    1.21 s)."""
-    log, metrics = record(build(load_scenario("chair", _shoved(180, 10.0, at, 2.6))))
-    assert metrics.success, metrics.failure_reason
-    assert log["foot_tilt_deg"][log["t"] >= at].max() < 1.0
-    late = load_scenario("chair", [*_shoved(180, 10.0, at, 2.6), "strategy.standing_cop_margin_from=standing"])
-    _, before = record(build(late))
-    assert before.fall
+def test_the_chair_rise_recovers_a_10_Ns_backward_shove(at: float) -> None:
+    """The chair's rise (switch 0.41 s, settled 0.79 s unshoven) shoved 10 N s backward, toward the chair: as
+    shipped it stands still again with the feet flat, and so it does with either of two changes alone, the 1 cm
+    CoP margin from the switch on (`strategy.standing_cop_margin_from = "rising"`) and the feedforward slowed
+    to the legs' speed limits (`wbc.feedforward_speed_limit`); with neither (the push's 3 cm margin until
+    settled, the feedforward as printed) the base passes 45 degrees (1.17 s and 1.21 s)."""
+    shove = _shoved(180, 10.0, at, 2.6)
+    late_margin = "strategy.standing_cop_margin_from=standing"
+    for overrides in ([], [late_margin]):
+        log, metrics = record(build(load_scenario("chair", [*shove, *overrides])))
+        assert metrics.success, (overrides, metrics.failure_reason)
+        assert log["foot_tilt_deg"][log["t"] >= at].max() < 1.0
+    _, neither = record(build(load_scenario("chair", [*shove, late_margin, "wbc.feedforward_speed_limit=1e9"])))
+    assert neither.fall
 
 
 @pytest.mark.parametrize("angle", range(0, 360, 45))

@@ -23,7 +23,8 @@ DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
 # limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, and
-# the wall weights (9) less from the switch on.
+# the wall weights (9) less from the switch on, and the feedforward's motion is slowed to the chains' joint
+# speed limits.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
@@ -31,14 +32,16 @@ RECORDED_WITH = {
         "strategy.standing_cop_margin_from=standing",
         "strategy.cmp_momentum=false",
         "cam.rising_weight=0.1",
+        "wbc.feedforward_speed_limit=1e9",
     ],
     "chair": [
         "cam.weight=-1",
         "cam.arms=true",
         "strategy.cmp_momentum=false",
         "strategy.standing_cop_margin_from=standing",
+        "wbc.feedforward_speed_limit=1e9",
     ],
-    "wall-50n": ["strategy.cmp_momentum=false"],
+    "wall-50n": ["strategy.cmp_momentum=false", "wbc.feedforward_speed_limit=1e9"],
 }
 GOLDEN = {"pyramidal": DATA / "golden_logs.npz", "elliptic": DATA / "golden_logs_elliptic.npz"}
 

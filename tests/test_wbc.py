@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -12,6 +13,7 @@ from upright.control.balance import BalanceController, foot_contacts, hand_conta
 from upright.control.contacts import ContactConfig, SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcConfig, WbcReference
 from upright.model import RobotModel
+from upright.physics import GRAVITY
 from upright.posture import chair_sit_posture, wall_lean_posture
 from upright.run import RunLog, simulate
 from upright.sim.scene import FloorScene, WallScene
@@ -246,6 +248,40 @@ def test_a_straight_knee_gives_a_bounded_commanded_motion(talos: RobotModel, kne
     else:
         assert abs(exact[knee_index - 6]) > 1000.0
         assert abs(nudot[knee_index]) < 100.0
+
+
+def test_a_commanded_motion_past_the_knees_speed_limit_is_slowed_in_the_feedforward(talos: RobotModel) -> None:
+    """Knees 0.02 rad from straight, the CoM commanded up at 0.3 m/s and the base pitching back at 1 rad/s:
+    (3) asks the knees for about 40 rad/s (Talos's limit: 7), and the RNEA's velocity terms at that rate ask
+    about 5.6 m g of vertical force. Slowed to the knees' limit, the feedforward's motion is (3)'s scaled as a
+    whole, and its force is within 0.3 m g of the weight."""
+    knee = 0.02
+    pose = {}
+    for side in ("left", "right"):
+        pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
+    q = talos.grounded_configuration(pose)
+    terms = talos.update(q, np.zeros(talos.nv))
+    reference = replace(
+        WbcReference.hold(terms.com, terms.base_rotation, q[7:]),
+        com_velocity=np.array([0.0, 0.0, 0.3]),
+        base_angular_velocity=np.array([0.0, -1.0, 0.0]),
+    )
+    knees = [6 + talos.joint_index(f"leg_{side}_4_joint") for side in ("left", "right")]
+    limit = talos.velocity_limit[knees[0] - 6]
+    weight = talos.mass * GRAVITY
+    motion, force = {}, {}
+    for speed_limit in (1.0, math.inf):
+        wbc = PassivityWbc(talos, WbcConfig(feedforward_speed_limit=speed_limit))
+        for contact in foot_contacts(talos, 0.8, FEET):
+            wbc.add_contact(contact)
+        motion[speed_limit], _, _ = wbc._commanded_motion(terms, reference, wbc._contact_set(0.0))
+        force[speed_limit] = wbc.command(terms, reference, 0.0).desired_wrench[:3]
+    fast, slowed = motion[math.inf], motion[1.0]
+    assert np.abs(fast[knees]).min() > 4.0 * limit
+    assert force[math.inf][2] > 3.0 * weight
+    np.testing.assert_allclose(slowed, fast * limit / np.abs(fast[knees]).max(), rtol=1e-12, atol=1e-12)
+    assert abs(force[1.0][2] - weight) < 0.3 * weight
+    assert np.abs(force[1.0][:2]).max() < 0.05 * weight
 
 
 def test_a_free_joint_at_its_bound_is_clipped_instead_of_cutting_the_ground_force(talos: RobotModel) -> None:

@@ -209,6 +209,21 @@ def _feedforward_and_impedance(
 
 
 @kernel
+def slow_down(nu: np.ndarray, chain: np.ndarray, speed_limit: np.ndarray) -> float:
+    """Scales the velocity ``nu`` (Pinocchio's, base first) in place by the largest factor <= 1 that keeps
+    each joint ``chain[k]`` within ``speed_limit[chain[k]]`` (rad/s) and returns that factor
+    (`WbcConfig.feedforward_speed_limit`)."""
+    ratio = 1.0
+    for k in range(chain.shape[0]):
+        j = chain[k]
+        ratio = max(ratio, abs(nu[6 + j]) / speed_limit[j])
+    if ratio > 1.0:
+        for i in range(nu.shape[0]):
+            nu[i] /= ratio
+    return 1.0 / ratio
+
+
+@kernel
 def _torques(
     tau0: np.ndarray,
     joint_jacobian: np.ndarray,
@@ -263,6 +278,15 @@ class WbcConfig:
             the upper body's share of the CoM acceleration); on Talos, rising from the wall, ``torso_2``
             (holding the trunk and the outstretched arms) sits at its bound for 0.3 s and the QP cut up to
             300 N of vertical and 250 N of horizontal force to keep it there: the robot sank and fell.
+        feedforward_speed_limit: the feedforward's commanded motion nu^cmd of (3) is scaled down, as a whole,
+            until no joint on an active contact's chain moves faster than this fraction of its URDF velocity
+            limit (``math.inf``, or 1e9 in a scenario: never, as printed). Beyond the paper: at a straight
+            knee (3)'s damped solution still asks up to 1/threshold = 250 rad/s of the knee per m/s at the foot
+            (`damped_least_squares`), and the RNEA's velocity terms at such a rate turn into kilonewtons of CoM
+            force (Talos rising from (0.12 m, 1.00 m) on the wall, the knees straight and the soles rocking:
+            up to 94 rad/s commanded at a 7 rad/s knee, up to 14 kN of vertical force asked, which the observer then
+            integrates). The scaled motion is (3)'s own times a factor (its rows are linear), so it keeps
+            what (3) keeps; only the feedforward sees it, the impedance of (5) keeps the reference's velocities.
         qp: weights and regularization of the wrench QP (the scenario's ``[wbc.qp]``).
     """
 
@@ -276,6 +300,7 @@ class WbcConfig:
     joint_max_damping_ratio: float = 1.0
     torque_limit_fraction: float = 0.75
     free_joint_torque_rows: bool = True
+    feedforward_speed_limit: float = 1.0
     qp: WrenchQpConfig = field(default_factory=WrenchQpConfig)
 
     def __post_init__(self) -> None:
@@ -284,7 +309,7 @@ class WbcConfig:
                      "joint_stiffness_per_effort", "joint_damping_per_effort"):  # fmt: skip
             if not getattr(self, name) >= 0.0:
                 raise WbcError(f"wbc.{name} must be >= 0, got {getattr(self, name):g}")
-        for name in ("joint_max_frequency", "joint_max_damping_ratio"):
+        for name in ("joint_max_frequency", "joint_max_damping_ratio", "feedforward_speed_limit"):
             if not getattr(self, name) > 0.0:
                 raise WbcError(f"wbc.{name} must be > 0 (inf: no bound), got {getattr(self, name):g}")
         if not (0.0 < self.torque_limit_fraction <= 1.0):
@@ -473,6 +498,7 @@ class PassivityWbc:
         self._sole_names = {sole.name for sole in robot.spec.soles}
         self._cmp_limit = cmp_limit
         self._zero3 = np.zeros(3)
+        self._speed_limit = c.feedforward_speed_limit * robot.velocity_limit  # rad/s; inf: not scaled
 
     @property
     def tau_limit(self) -> np.ndarray:
@@ -755,4 +781,5 @@ class PassivityWbc:
             terms.base_rotation, terms.com_jacobian, ref.com_velocity, omega, ref.com_acceleration, alpha, solution,
             ref.free_base, out,
         )  # fmt: skip
+        slow_down(nu, cs.chain_joints, self._speed_limit)
         return nu, nudot, omega_b

@@ -219,6 +219,7 @@ class Scenario:
             ("wbc.joint_damping_per_effort", self.wbc.joint_damping_per_effort, 0.0, 100.0, False, False),
             ("wbc.joint_max_frequency", self.wbc.joint_max_frequency, 0.0, math.inf, True, False),
             ("wbc.joint_max_damping_ratio", self.wbc.joint_max_damping_ratio, 0.0, math.inf, True, False),
+            ("wbc.feedforward_speed_limit", self.wbc.feedforward_speed_limit, 0.0, 1e9, True, False),
             ("wbc.torque_limit_fraction", self.wbc.torque_limit_fraction, 0.0, 1.0, True, False),
             *((f"wbc.qp.force_weight[{k}]", w, 0.0, 1e6, False, False) for k, w in enumerate(q.force_weight)),
             *((f"wbc.qp.moment_weight[{k}]", w, 0.0, 1e6, False, False) for k, w in enumerate(q.moment_weight)),
