@@ -209,10 +209,9 @@ def _feedforward_and_impedance(
 
 
 @kernel
-def slow_down(nu: np.ndarray, chain: np.ndarray, speed_limit: np.ndarray) -> float:
+def _slow_down(nu: np.ndarray, chain: np.ndarray, speed_limit: np.ndarray) -> None:
     """Scales the velocity ``nu`` (Pinocchio's, base first) in place by the largest factor <= 1 that keeps
-    each joint ``chain[k]`` within ``speed_limit[chain[k]]`` (rad/s) and returns that factor
-    (`WbcConfig.feedforward_speed_limit`)."""
+    each joint ``chain[k]`` within ``speed_limit[chain[k]]`` (rad/s) (`WbcConfig.feedforward_speed_limit`)."""
     ratio = 1.0
     for k in range(chain.shape[0]):
         j = chain[k]
@@ -220,7 +219,6 @@ def slow_down(nu: np.ndarray, chain: np.ndarray, speed_limit: np.ndarray) -> flo
     if ratio > 1.0:
         for i in range(nu.shape[0]):
             nu[i] /= ratio
-    return 1.0 / ratio
 
 
 @kernel
@@ -781,5 +779,5 @@ class PassivityWbc:
             terms.base_rotation, terms.com_jacobian, ref.com_velocity, omega, ref.com_acceleration, alpha, solution,
             ref.free_base, out,
         )  # fmt: skip
-        slow_down(nu, cs.chain_joints, self._speed_limit)
+        _slow_down(nu, cs.chain_joints, self._speed_limit)
         return nu, nudot, omega_b
