@@ -82,7 +82,7 @@ def test_every_scenario_stands_up(nominal) -> None:
         "g1-wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
         "icub-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
     }[scenario.name]
-    for name in names:  # each figure has its data drawn: the measured (blue) and commanded (red) lines
+    for name in names:  # each figure has its data drawn: its blue and its red lines (a command and its outcome)
         image = (plt.imread(out / name)[..., :3] * 255).astype(int)
         for rgb in ((31, 119, 180), (214, 39, 40)):  # matplotlib's tab:blue and tab:red
             assert (np.abs(image - rgb).sum(axis=-1) < 30).sum() > 200, (name, rgb)

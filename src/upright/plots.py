@@ -88,8 +88,9 @@ def write_plots(
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for ax, until in zip(axes, (math.inf, zoom), strict=True):
         mask = t <= until
-        ax.plot(t[mask], log["com_wrench_cmd"][mask, 0], color="tab:blue", label=r"$w_c^{cmd,x}$ (commanded)")
-        ax.plot(t[mask], log["com_wrench"][mask, 0], color="tab:red", label=r"$w_c^x$ (QP)")
+        # The commanded force drawn wide beneath the QP's: where the QP delivers it, both stay visible.
+        ax.plot(t[mask], log["com_wrench_cmd"][mask, 0], color="tab:blue", lw=3.0, label=r"$w_c^{cmd,x}$ (commanded)")
+        ax.plot(t[mask], log["com_wrench"][mask, 0], color="tab:red", lw=1.2, label=r"$w_c^x$ (QP)")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("CoM force x (N)")
         ax.grid(alpha=0.3)
