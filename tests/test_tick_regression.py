@@ -22,9 +22,9 @@ from upright.scenarios.run import record
 DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
-# limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, and
-# the wall weights (9) less from the switch on, and the feedforward's motion is slowed to the chains' joint
-# speed limits.
+# limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, the
+# wall weights (9) less from the switch on, and every scenario slows the feedforward's motion to the contact
+# chains' joint speed limits.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
