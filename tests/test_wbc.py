@@ -213,15 +213,20 @@ def test_a_free_base_gives_the_trunk_pitch_that_moves_a_seated_com(talos_sitting
     assert residual > 1e-3
 
 
+def _knees_bent(talos: RobotModel, knee: float) -> np.ndarray:
+    """Talos standing on the ground with both knees bent by ``knee`` (rad), hips and ankles taking half each."""
+    pose = {}
+    for side in ("left", "right"):
+        pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
+    return talos.grounded_configuration(pose)
+
+
 @pytest.mark.parametrize("knee", [0.3, 0.002])
 def test_a_straight_knee_gives_a_bounded_commanded_motion(talos: RobotModel, knee: float) -> None:
     """(3) for a vertical CoM acceleration of 1 m/s^2 on both feet. With bent knees the damped solve is the exact
     least-squares one (the feet stay still); at 0.002 rad from straight the exact one asks the knees for more
     than 1000 rad/s^2 and the damped one for less than 100."""
-    pose = {}
-    for side in ("left", "right"):
-        pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
-    q = talos.grounded_configuration(pose)
+    q = _knees_bent(talos, knee)
     wbc = PassivityWbc(talos)
     for contact in foot_contacts(talos, 0.8, FEET):
         wbc.add_contact(contact)
@@ -256,10 +261,7 @@ def test_a_commanded_motion_past_the_knees_speed_limit_is_slowed_in_the_feedforw
     about 5.6 m g of vertical force. Slowed to the knees' limit, the feedforward's motion is (3)'s scaled as a
     whole, and its force is within 0.3 m g of the weight."""
     knee = 0.02
-    pose = {}
-    for side in ("left", "right"):
-        pose.update({f"leg_{side}_3_joint": -knee / 2, f"leg_{side}_4_joint": knee, f"leg_{side}_5_joint": -knee / 2})
-    q = talos.grounded_configuration(pose)
+    q = _knees_bent(talos, knee)
     terms = talos.update(q, np.zeros(talos.nv))
     reference = replace(
         WbcReference.hold(terms.com, terms.base_rotation, q[7:]),
