@@ -172,7 +172,7 @@ def test_ctrl_c_leaves_nothing_that_looks_finished(tmp_path: Path) -> None:
     time.sleep(1.0)  # inside the simulation
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, stdout[-1500:] + stderr[-1500:]
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines()[-1].startswith("upright: interrupted")
     assert not out.exists() and not list(tmp_path.glob(".run.*"))

@@ -11,11 +11,20 @@ half a microsecond.
 Kernels take and return arrays and floats only, never the library's objects; each lives in the module of the
 concept it computes, beside the docstring of its equations. ``NUMBA_DISABLE_JIT=1`` runs them as the Python
 they are written in (slowly), to debug or to step through them.
+
+A Ctrl-C while numba compiles (the first tick of a cold cache) is held until the kernel is compiled: raised
+inside llvmlite's ctypes callbacks it is swallowed ("Exception ignored on calling ctypes callback") and the run
+went on, or it left llvmlite half torn down and the run ended in llvmlite's traceback instead of `upright`'s
+one-line "interrupted".
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
 from typing import Any, TypeVar
 
 import numba
@@ -25,8 +34,36 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def kernel(function: F) -> F:
-    """``function`` compiled by numba (no Python objects inside, cached on disk, the GIL released)."""
-    return numba.njit(cache=True, nogil=True)(function)  # type: ignore[return-value]
+    """``function`` compiled by numba (no Python objects inside, cached on disk, the GIL released), a SIGINT
+    during its compilation raised after it."""
+    dispatcher = numba.njit(cache=True, nogil=True)(function)
+    compile_ = dispatcher.compile  # numba's entry for a call's types and for a kernel that calls this one
+
+    def compile_holding_interrupts(signature: Any) -> Any:
+        with _interrupts_held():
+            return compile_(signature)
+
+    dispatcher.compile = compile_holding_interrupts  # type: ignore[assignment]
+    return dispatcher  # type: ignore[return-value]
+
+
+@contextmanager
+def _interrupts_held() -> Iterator[None]:
+    """SIGINT recorded instead of handled inside the block, then handed to the handler it had. Only where
+    Python runs the handler (the main thread) and only for a Python handler: ignored or default, it never
+    raises inside the block."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield
+        return
+    received: list[FrameType | None] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if received:
+            previous(signal.SIGINT, received[0])
 
 
 @kernel
