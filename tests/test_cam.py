@@ -138,12 +138,19 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     joint_ref = q[7:].copy()
     joint_ref[arms] += 0.05  # the arms off their reference too
 
-    def step(weight: float, rising_weight: float | None = None, rising: bool = False):
-        config = CamConfig(weight=weight, rising_weight=rising_weight)
+    def step(
+        weight: float,
+        rising_weight: float | None = None,
+        rising: bool = False,
+        inside_weight: float | None = None,
+        acting: bool = True,
+    ):
+        config = CamConfig(weight=weight, rising_weight=rising_weight, inside_weight=inside_weight)
         opt = CamOptimizer(rot, q[7:], arms, talos.position_lower, talos.position_upper, config)
         return opt.solve(
-            terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3, rising=rising
-        )
+            terms, active, free, arms, l_ref, com_vel, rot_ref, np.zeros(3), joint_ref, zeros, 1e-3, rising=rising,
+            acting=acting,
+        )  # fmt: skip
 
     cfg = CamConfig()
     desired = np.concatenate(
@@ -172,6 +179,15 @@ def test_a_weighted_eq9_trades_the_cam_against_the_posture(talos: RobotModel, st
     push = step(0.0, rising_weight=w)
     np.testing.assert_allclose(np.concatenate([push.base_angular_velocity, push.arm_velocities]), desired, atol=1e-9)
     assert step(-1.0, rising_weight=w, rising=True).equality_residual < 1e-9
+    # inside_weight replaces it from the switch on where (20) does not act, and only there
+    inside = step(w, rising=True, inside_weight=0.0, acting=False)
+    np.testing.assert_allclose(
+        np.concatenate([inside.base_angular_velocity, inside.arm_velocities]), desired, atol=1e-9
+    )
+    for acting, rising in ((True, True), (False, False)):
+        kept = step(w, rising=rising, inside_weight=0.0, acting=acting)
+        np.testing.assert_allclose(np.concatenate([kept.base_angular_velocity, kept.arm_velocities]), closed, atol=1e-7)
+    assert step(-1.0, rising=True, inside_weight=0.0, acting=False).equality_residual < 1e-9
 
 
 def test_box_qp_equals_daqp_inside_and_at_the_limits() -> None:

@@ -73,7 +73,8 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
     # The plots named after the paper's figures they reproduce (the scenario's [figures]).
     names = {
-        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
+        # the wall's too, for 22 ms after the switch, where its trunk starts pitching back as planned
+        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png", "balance.png"),
         # and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise
         "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
@@ -237,12 +238,12 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     it; the hands let go at the switch with a DCM the feet cannot bring back, and Talos falls forward. With the
     VRP clamped to what the feet can hold (the wall scenario's setting) the push goes on until the elbows
     reach the singularity, and it stands up. (Both on the paper's wrench QP through the rise, its equal force
-    weights and every joint's torque row (22), its fixed elbow threshold and its CAM optimizer: with the
-    scenario's, or with only its balance from the switch on, the paper's switch stands up there too, see the
-    README.)"""
+    weights and every joint's torque row (22), its fixed elbow threshold and its CAM optimizer with zero
+    acceleration feedforward: with the scenario's, with only its balance from the switch on, or with the plan's
+    acceleration under the optimized trajectory, the paper's switch stands up there too, see the README.)"""
     start = ["initial.com_x=0.25", "wbc.free_joint_torque_rows=true", "strategy.elbow_extension=0", "cam.weight=-1",
              "cam.arms=true", "strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing",
-             "wbc.qp.force_weight=[1.0, 1.0, 1.0]"]  # fmt: skip
+             "wbc.qp.force_weight=[1.0, 1.0, 1.0]", "cam.planned_acceleration=false"]  # fmt: skip
     paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip
     feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
@@ -298,12 +299,13 @@ def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_
 
 def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> None:
     """The paper's claim for its CAM optimizer (it supports the rise), at the wall's default start: with the
-    scenario's optimizer ((9) weighted 0.1 in the push, 0.01 from the switch on) Talos settles no later than
-    without an optimizer; with the push's weight kept through the rise it settles later than without (0.734
-    against 0.674 s): the waist keeps the forward pitch it took in the push, the base tilted more than the 10
-    degrees that count as upright, for 0.06 s after the CoM is over the feet."""
+    scenario's optimizer ((9) weighted 0.1 in the push, from the switch on 0.01 where (20) acts and 0 where it
+    does not) Talos settles no later than without an optimizer (0.632 against 0.673 s); with the push's weight
+    kept through the rise it settles later than without (0.735 s): the waist keeps the forward pitch it took in
+    the push, the base tilted more than the 10 degrees that count as upright after the CoM is over the feet."""
     short = ["run.duration=1.5"]
-    variants = {"shipped": [], "push_weight": ["cam.rising_weight=0.1"], "none": ["strategy.use_cam=false"]}
+    push_weight = ["cam.rising_weight=0.1", "cam.inside_weight=0.1"]
+    variants = {"shipped": [], "push_weight": push_weight, "none": ["strategy.use_cam=false"]}
     settled = {}
     for name, sets in variants.items():
         run = run_scenario(load_scenario("wall", [*short, *sets]), tmp_path / name, video=False, plots=False)
@@ -311,6 +313,33 @@ def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> 
     assert load_scenario("wall").cam.rising_weight == 0.01
     assert None not in settled.values(), settled
     assert settled["shipped"] <= settled["none"] < settled["push_weight"], settled
+
+
+def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bends_its_knees(tmp_path: Path) -> None:
+    """Wall at 1.05 m, CoM 0.12 m (a far lean, the pelvis pitched 35 degrees): the plan pitches the trunk back
+    within 0.8 s of the switch. With the optimized trajectory's acceleration feedforward zero (before
+    `cam.planned_acceleration`) the hips do not start that rotation, the CoP stays on the toes, the knees stay
+    locked straight for a second and the robot has not settled by 1.2 s (1.58 s); with the plan's acceleration
+    the knees bend from 0.4 s and it has settled before 1.0 s (0.95 s; 0.59 s without an optimizer)."""
+    far = ["initial.com_x=0.12", "scene.wall_distance=1.05", "run.duration=1.2"]
+    knee = 7 + get_robot_spec("talos").actuated_joints.index("leg_left_4_joint")
+    runs = {
+        planned: run_scenario(
+            load_scenario("wall", [*far, f"cam.planned_acceleration={str(planned).lower()}"]),
+            tmp_path / str(planned),
+            video=False,
+            plots=False,
+        )  # fmt: skip
+        for planned in (False, True)
+    }
+    assert load_scenario("wall").cam.planned_acceleration
+    t = runs[True].log["t"]
+    early = (t > 0.3) & (t < 1.0)
+    assert runs[False].log["q"][early, knee].max() < 0.05  # locked straight
+    assert runs[False].metrics.events.settled is None
+    assert runs[True].log["q"][np.searchsorted(t, 0.8), knee] > 0.5
+    settled = runs[True].metrics.events.settled
+    assert settled is not None and settled < 1.0
 
 
 def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path: Path) -> None:
@@ -322,8 +351,8 @@ def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path:
     `strategy.arm_return_time` the waist flexes to 0.43 rad, still 0.35 rad off its limit.)"""
     short = ["run.duration=1.3", "strategy.arm_return_time=1.0"]
     joint = 7 + get_robot_spec("talos").actuated_joints.index("torso_2_joint")
-    paper = run_scenario(load_scenario("wall", [*short, "cam.arms=true", "cam.weight=-1"]), tmp_path / "p",
-                         video=False, plots=False)  # fmt: skip
+    as_printed = ["cam.arms=true", "cam.weight=-1", "cam.planned_acceleration=false"]
+    paper = run_scenario(load_scenario("wall", [*short, *as_printed]), tmp_path / "p", video=False, plots=False)
     shipped = run_scenario(load_scenario("wall", short), tmp_path / "s", video=False, plots=False)
     assert paper.log["q"][:, joint].max() > 0.75
     assert shipped.log["q"][:, joint].max() < 0.2

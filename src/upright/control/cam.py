@@ -103,7 +103,18 @@ class CamConfig:
     (9) a cost ``w ||Abar_a xdot_a - (l_c^ref - Abar_u xdot_u^ref)||^2`` beside the posture's (10), beyond the
     paper: the waist and arms then return toward their reference also where (9) alone would fix them.
     ``rising_weight``: a weighted (9)'s weight from the switch on (None: ``weight`` throughout), beyond the
-    paper; a negative ``weight`` (the equality) holds throughout, whatever ``rising_weight``."""
+    paper; a negative ``weight`` (the equality) holds throughout, whatever ``rising_weight``.
+    ``inside_weight``: a weighted (9)'s weight from the switch on while (20) does not act, the DCM inside the
+    shrunk support (the CAM reference's regimes ``margin`` and ``inside``; None: ``rising_weight``), beyond the
+    paper. There (21) only brings l_c^ref back to zero, and holding the CAM to it keeps the trunk from pitching
+    back as the plan does: on Talos's wall grid that made the rise slower than with no optimizer at all.
+    ``planned_acceleration``: the optimized trajectory's acceleration feedforward is the plan's (the base's
+    angular acceleration, the adjusted arm joints'), its departure from the plan followed by the impedance
+    alone; false (the default): zero. The paper does not say which. Differencing the optimizer's rates instead
+    would turn every change of regime of the CAM reference into a torque spike; with zero, where the plan
+    pitches the trunk back quickly (the far leans on the wall) the hips do not start it, the knees stay locked
+    straight under a CoP on the toes and the rise waits for the impedance's error to grow. The wall sets it;
+    on the chair's map the plan's acceleration settled three cells 0.3-0.4 s later, so the chair keeps zero."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
@@ -111,15 +122,20 @@ class CamConfig:
     arm_rate_limit: float = 3.0
     weight: float = -1.0
     rising_weight: float | None = None
+    inside_weight: float | None = None
     arms: bool = True
+    planned_acceleration: bool = False
     reference_kd: float = CamReferenceConfig.kd
     reference_kp: float = CamReferenceConfig.kp
 
-    def weight_of(self, rising: bool) -> float:
-        """(9)'s weight in the push (``rising`` false) or from the switch on; negative: the equality."""
-        if not rising or self.rising_weight is None or self.weight < 0.0:
+    def weight_of(self, rising: bool, acting: bool = True) -> float:
+        """(9)'s weight in the push (``rising`` false) or from the switch on, where (20) acts (``acting``) or
+        not; negative: the equality."""
+        if not rising or self.weight < 0.0:
             return self.weight
-        return self.rising_weight
+        if not acting and self.inside_weight is not None:
+            return self.inside_weight
+        return self.weight if self.rising_weight is None else self.rising_weight
 
 
 @dataclass(frozen=True)
@@ -342,11 +358,12 @@ class CamOptimizer:
         dt: float,
         *,
         rising: bool = False,
+        acting: bool = True,
     ) -> CamSolution:
         """One step of the optimizer; ``adjusted_arms`` are joint indices (subset of ``free``) it may move;
-        ``rising``: from the switch on (`CamConfig.weight_of`)."""
+        ``rising``: from the switch on, ``acting``: (20) acts (`CamConfig.weight_of`)."""
         c = self.config
-        weight = c.weight_of(rising)
+        weight = c.weight_of(rising, acting)
         abar = self.abar(terms, contacts, free)
         layout = self._layout(free, adjusted_arms)
         adjusted, unchanged, arm_idx, limit = layout.adjusted, layout.unchanged, layout.arm_index, layout.limit

@@ -475,10 +475,9 @@ class StandUp:
     ) -> tuple[WbcReference, CamSolution]:
         """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
         `CamConfig.arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
-        one in the command. The optimizer gives positions and rates; their acceleration feedforward is left at
-        zero (differencing the QP's rates turns every change of regime of the CAM reference into a torque
-        spike), so the WBC follows them by its impedance. ``rising``: from the switch on, as for the CAM
-        reference (`CamConfig.weight_of`)."""
+        one in the command. The optimizer gives positions and rates; their acceleration feedforward is the
+        plan's, or zero (`CamConfig.planned_acceleration`), and the WBC follows the rest by its impedance.
+        ``rising``: from the switch on, as for the CAM reference (`CamConfig.weight_of`)."""
         active = self.wbc.active_contact_names(t)
         free = self.wbc.free_joints(active)
         if planned.free_base:
@@ -507,6 +506,7 @@ class StandUp:
             planned.joint_velocities,
             self.dt,
             rising=rising,
+            acting=self.cam_reference.regime == "outside",
         )
         joints, joint_vel, joint_acc = (
             planned.joint_positions.copy(),
@@ -519,7 +519,9 @@ class StandUp:
             mask = self._arm_masks[adjusted_arr.tobytes()] = np.isin(arms, adjusted_arr)
         joints[arms[mask]] = sol.arm_positions[mask]
         joint_vel[arms[mask]] = sol.arm_velocities[mask]
-        joint_acc[arms[mask]] = 0.0
+        planned_acceleration = self.cam_config.planned_acceleration
+        if not planned_acceleration:
+            joint_acc[arms[mask]] = 0.0
         reference = record(
             WbcReference,
             com=planned.com,
@@ -527,7 +529,7 @@ class StandUp:
             com_acceleration=planned.com_acceleration,
             base_rotation=sol.base_rotation,
             base_angular_velocity=sol.base_angular_velocity,
-            base_angular_acceleration=np.zeros(3),
+            base_angular_acceleration=planned.base_angular_acceleration if planned_acceleration else np.zeros(3),
             joint_positions=joints,
             joint_velocities=joint_vel,
             joint_accelerations=joint_acc,

@@ -199,6 +199,7 @@ class Scenario:
             ("cam.arm_rate_limit", self.cam.arm_rate_limit, 0.0, 100.0, True, False),
             ("cam.weight", self.cam.weight, -1.0, 1e6, False, False),
             ("cam.rising_weight", self.cam.rising_weight, -1.0, 1e6, False, False),
+            ("cam.inside_weight", self.cam.inside_weight, -1.0, 1e6, False, False),
             ("cam.reference_kd", self.cam.reference_kd, 0.0, 1000.0, False, False),
             ("cam.reference_kp", self.cam.reference_kp, 0.0, 10000.0, False, False),
             ("observer.velocity_gain", self.observer.velocity_gain, 0.0, 1000.0, True, False),
