@@ -73,8 +73,7 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
     # The plots named after the paper's figures they reproduce (the scenario's [figures]).
     names = {
-        # the wall's too, for 22 ms after the switch, where its trunk starts pitching back as planned
-        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png", "balance.png"),
+        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
         # and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise
         "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
@@ -299,13 +298,12 @@ def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_
 
 def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> None:
     """The paper's claim for its CAM optimizer (it supports the rise), at the wall's default start: with the
-    scenario's optimizer ((9) weighted 0.1 in the push, from the switch on 0.01 where (20) acts and 0 where it
-    does not) Talos settles no later than without an optimizer (0.632 against 0.673 s); with the push's weight
-    kept through the rise it settles later than without (0.735 s): the waist keeps the forward pitch it took in
-    the push, the base tilted more than the 10 degrees that count as upright after the CoM is over the feet."""
+    scenario's optimizer ((9) weighted 0.1 in the push, 0.01 from the switch on) Talos settles no later than
+    without an optimizer; with the push's weight kept through the rise it settles later than without (0.734
+    against 0.674 s): the waist keeps the forward pitch it took in the push, the base tilted more than the 10
+    degrees that count as upright, for 0.06 s after the CoM is over the feet."""
     short = ["run.duration=1.5"]
-    push_weight = ["cam.rising_weight=0.1", "cam.inside_weight=0.1"]
-    variants = {"shipped": [], "push_weight": push_weight, "none": ["strategy.use_cam=false"]}
+    variants = {"shipped": [], "push_weight": ["cam.rising_weight=0.1"], "none": ["strategy.use_cam=false"]}
     settled = {}
     for name, sets in variants.items():
         run = run_scenario(load_scenario("wall", [*short, *sets]), tmp_path / name, video=False, plots=False)
@@ -317,10 +315,11 @@ def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> 
 
 def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bends_its_knees(tmp_path: Path) -> None:
     """Wall at 1.05 m, CoM 0.12 m (a far lean, the pelvis pitched 35 degrees): the plan pitches the trunk back
-    within 0.8 s of the switch. With the optimized trajectory's acceleration feedforward zero (before
-    `cam.planned_acceleration`) the hips do not start that rotation, the CoP stays on the toes, the knees stay
-    locked straight for a second and the robot has not settled by 1.2 s (1.58 s); with the plan's acceleration
-    the knees bend from 0.4 s and it has settled before 1.0 s (0.95 s; 0.59 s without an optimizer)."""
+    within 0.8 s of the switch. With the optimized trajectory's acceleration feedforward zero (the scenario's,
+    `cam.planned_acceleration = false`) the hips do not start that rotation, the CoP stays on the toes, the
+    knees stay locked straight for a second and the robot has not settled by 1.2 s (1.58 s); with the plan's
+    acceleration the knees bend from 0.4 s and it has settled before 1.0 s (0.95 s; 0.59 s without an
+    optimizer)."""
     far = ["initial.com_x=0.12", "scene.wall_distance=1.05", "run.duration=1.2"]
     knee = 7 + get_robot_spec("talos").actuated_joints.index("leg_left_4_joint")
     runs = {
@@ -332,7 +331,6 @@ def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bend
         )  # fmt: skip
         for planned in (False, True)
     }
-    assert load_scenario("wall").cam.planned_acceleration
     t = runs[True].log["t"]
     early = (t > 0.3) & (t < 1.0)
     assert runs[False].log["q"][early, knee].max() < 0.05  # locked straight

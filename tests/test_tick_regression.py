@@ -23,9 +23,8 @@ DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
 # limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, the
-# wall weights (9) less from the switch on (and not at all while (20) does not act), every scenario slows the
-# feedforward's motion to the contact chains' joint speed limits, and the wall's optimized trajectory keeps the
-# plan's acceleration.
+# wall weights (9) less from the switch on, and every scenario slows the feedforward's motion to the contact
+# chains' joint speed limits.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
@@ -33,9 +32,7 @@ RECORDED_WITH = {
         "strategy.standing_cop_margin_from=standing",
         "strategy.cmp_momentum=false",
         "cam.rising_weight=0.1",
-        "cam.inside_weight=0.1",
         "wbc.feedforward_speed_limit=1e9",
-        "cam.planned_acceleration=false",
     ],
     "chair": [
         "cam.weight=-1",
