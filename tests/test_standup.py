@@ -192,6 +192,14 @@ def test_an_arm_let_go_at_the_singularity_with_the_dcm_outside_returns_in_arm_re
             assert _arm_from_standing(result, ev.hand_detach_right + 0.5) > 0.1
 
 
+def _wall_runs(tmp_path: Path, base: list[str], variants: dict) -> dict:  # type: ignore[type-arg]
+    """One wall run (no video, no plots) per variant: its key and its overrides beside ``base``."""
+    return {
+        key: run_scenario(load_scenario("wall", [*base, *sets]), tmp_path / str(key), video=False, plots=False)
+        for key, sets in variants.items()
+    }
+
+
 def test_the_vertical_force_weighted_5x_keeps_the_far_lean_s_base_under_the_fall_tilt(tmp_path: Path) -> None:
     """From the far wall (1.10 m, CoM 0.22 m), where the hands let go with the DCM beyond the toes: with the
     wrench QP's force weights equal (as printed) the base tilts past the 45 degree fall criterion 1.0-1.2 s
@@ -199,15 +207,7 @@ def test_the_vertical_force_weighted_5x_keeps_the_far_lean_s_base_under_the_fall
     has settled by 1.6 s (1.50 s; 0.98 s with (9) weighted as in the push through the rise, before
     `cam.rising_weight`: the waist, folded onto its limit, comes back later)."""
     far = ["initial.com_x=0.22", "scene.wall_distance=1.10", "run.duration=1.6"]
-    runs = {
-        weight: run_scenario(
-            load_scenario("wall", [*far, f"wbc.qp.force_weight=[1.0, 1.0, {weight}]"]),
-            tmp_path / str(weight),
-            video=False,
-            plots=False,
-        )
-        for weight in (1.0, 5.0)
-    }
+    runs = _wall_runs(tmp_path, far, {weight: [f"wbc.qp.force_weight=[1.0, 1.0, {weight}]"] for weight in (1.0, 5.0)})
     tilt = {weight: float(tilt_degrees(run.log["q"]).max()) for weight, run in runs.items()}
     assert load_scenario("wall").wbc.qp.force_weight == (1.0, 1.0, 5.0)
     assert tilt[1.0] > 45.0 and tilt[5.0] < 40.0, tilt
@@ -322,15 +322,9 @@ def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bend
     optimizer)."""
     far = ["initial.com_x=0.12", "scene.wall_distance=1.05", "run.duration=1.2"]
     knee = 7 + get_robot_spec("talos").actuated_joints.index("leg_left_4_joint")
-    runs = {
-        planned: run_scenario(
-            load_scenario("wall", [*far, f"cam.planned_acceleration={str(planned).lower()}"]),
-            tmp_path / str(planned),
-            video=False,
-            plots=False,
-        )  # fmt: skip
-        for planned in (False, True)
-    }
+    runs = _wall_runs(
+        tmp_path, far, {planned: [f"cam.planned_acceleration={str(planned).lower()}"] for planned in (False, True)}
+    )
     t = runs[True].log["t"]
     early = (t > 0.3) & (t < 1.0)
     assert runs[False].log["q"][early, knee].max() < 0.05  # locked straight
