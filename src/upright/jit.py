@@ -12,23 +12,19 @@ Kernels take and return arrays and floats only, never the library's objects; eac
 concept it computes, beside the docstring of its equations. ``NUMBA_DISABLE_JIT=1`` runs them as the Python
 they are written in (slowly), to debug or to step through them.
 
-A Ctrl-C while numba compiles (the first tick of a cold cache) is held until the kernel is compiled: raised
-inside llvmlite's ctypes callbacks it is swallowed ("Exception ignored on calling ctypes callback") and the run
-went on, or it left llvmlite half torn down and the run ended in llvmlite's traceback instead of `upright`'s
-one-line "interrupted".
+A Ctrl-C while numba compiles (the first tick of a cold cache) is held until the kernel is compiled
+(`upright.interrupts`).
 """
 
 from __future__ import annotations
 
-import signal
-import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from types import FrameType
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numba
 import numpy as np
+
+from upright.interrupts import held
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -40,30 +36,11 @@ def kernel(function: F) -> F:
     compile_ = dispatcher.compile  # numba's entry for a call's types and for a kernel that calls this one
 
     def compile_holding_interrupts(signature: Any) -> Any:
-        with _interrupts_held():
+        with held():
             return compile_(signature)
 
     dispatcher.compile = compile_holding_interrupts  # type: ignore[assignment]
     return dispatcher  # type: ignore[return-value]
-
-
-@contextmanager
-def _interrupts_held() -> Iterator[None]:
-    """SIGINT recorded instead of handled inside the block, then handed to the handler it had. Only where
-    Python runs the handler (the main thread) and only for a Python handler: ignored or default, it never
-    raises inside the block."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(previous):
-        yield
-        return
-    received: list[FrameType | None] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if received:
-            previous(signal.SIGINT, received[0])
 
 
 @kernel

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from upright import interrupts
 from upright.errors import SimulationError
 from upright.model import ModelTerms, RobotModel
 from upright.sim.simulator import Simulator
@@ -91,20 +92,21 @@ def simulate(
     error = None
     done = n
     for k in range(n):
-        measured = sim.measure()
-        terms = robot.update(measured.q, measured.v)
-        cmd = controller.command(terms, measured.t)
-        t[k], q[k], v[k], tau[k] = sim.t, true_state.q, true_state.v, cmd.tau
-        q_meas[k], v_meas[k] = measured.q, measured.v
-        com[k] = robot.com(true_state.q)
-        bodies.append(",".join(sorted(sim.touching_bodies())))
-        if on_tick is not None:
-            on_tick()
-        try:
-            true_state = sim.step(cmd.tau)
-        except SimulationError as exc:  # the physics broke down: keep what came before, say why
-            error, done = str(exc), k + 1
-            break
+        with interrupts.held():  # a Ctrl-C ends the run between ticks, never inside a kernel
+            measured = sim.measure()
+            terms = robot.update(measured.q, measured.v)
+            cmd = controller.command(terms, measured.t)
+            t[k], q[k], v[k], tau[k] = sim.t, true_state.q, true_state.v, cmd.tau
+            q_meas[k], v_meas[k] = measured.q, measured.v
+            com[k] = robot.com(true_state.q)
+            bodies.append(",".join(sorted(sim.touching_bodies())))
+            if on_tick is not None:
+                on_tick()
+            try:
+                true_state = sim.step(cmd.tau)
+            except SimulationError as exc:  # the physics broke down: keep what came before, say why
+                error, done = str(exc), k + 1
+                break
     return RunLog(
         t=t[:done],
         q=q[:done],
