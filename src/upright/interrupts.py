@@ -4,32 +4,49 @@ numba's compiled kernels and llvmlite's ctypes callbacks are such pieces: a Keyb
 ctypes callback is swallowed ("Exception ignored on calling ctypes callback") and the run goes on; raised while
 numba's dispatcher calls back into Python it comes out as ``SystemError: ... returned a result with an
 exception set``; raised while llvmlite tears a compilation down it leaves llvmlite's own traceback. A closed
-loop therefore holds SIGINT through each tick (`upright.run`), and `upright.jit` through each compilation.
+loop therefore holds SIGINT through the run and delivers it between ticks (`upright.run`), and `upright.jit`
+holds it through each compilation.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
-from types import FrameType
+from types import FrameType, TracebackType
+from typing import Any
 
 
-@contextmanager
-def held() -> Iterator[None]:
-    """SIGINT recorded instead of handled inside the block, then handed to the handler it had. Only where
-    Python runs the handler (the main thread) and only for a Python handler: ignored or default, it never
-    raises inside the block."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(previous):
-        yield
-        return
-    received: list[FrameType | None] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if received:
-            previous(signal.SIGINT, received[0])
+class HeldInterrupts:
+    """SIGINT recorded instead of handled inside the block and handed to the handler it had at the block's end,
+    or earlier at `deliver`. Only where Python runs the handler (the main thread) and only for a Python
+    handler: ignored or default, it never raises inside the block."""
+
+    def __init__(self) -> None:
+        self._previous: Any = None
+        self._received: list[FrameType | None] = []
+
+    def __enter__(self) -> HeldInterrupts:
+        previous = signal.getsignal(signal.SIGINT)
+        if threading.current_thread() is threading.main_thread() and callable(previous):
+            self._previous = previous
+            signal.signal(signal.SIGINT, lambda signum, frame: self._received.append(frame))
+        return self
+
+    def deliver(self) -> None:
+        """A SIGINT received so far handed to the previous handler now (which raises KeyboardInterrupt)."""
+        if self._received:
+            frame = self._received.pop()
+            self._received.clear()
+            self._previous(signal.SIGINT, frame)
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
+    ) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self.deliver()
+
+
+def held() -> HeldInterrupts:
+    """``with held() as interrupts:`` SIGINT held through the block (`HeldInterrupts`)."""
+    return HeldInterrupts()

@@ -91,8 +91,9 @@ def simulate(
     true_state = sim.state
     error = None
     done = n
-    for k in range(n):
-        with interrupts.held():  # a Ctrl-C ends the run between ticks, never inside a kernel
+    with interrupts.held() as interrupt:  # a Ctrl-C ends the run between ticks, never inside a kernel
+        for k in range(n):
+            interrupt.deliver()
             measured = sim.measure()
             terms = robot.update(measured.q, measured.v)
             cmd = controller.command(terms, measured.t)
