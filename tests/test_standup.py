@@ -12,6 +12,7 @@ import pytest
 from upright.metrics import tilt_degrees
 from upright.robots import get_robot_spec
 from upright.scenarios import load_scenario, scenario_names
+from upright.scenarios.build import build
 from upright.scenarios.run import run_scenario
 
 pytestmark = pytest.mark.slow
@@ -334,6 +335,27 @@ def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bend
     assert settled is not None and settled < 1.0
 
 
+def test_a_rise_that_ends_crouched_stands_up_to_the_nominal_height_once_settled(tmp_path: Path) -> None:
+    """The wall's default start with the optimizer on the plan's acceleration and (9) weighted 0 while (20) does
+    not act: at the switch the DCM moves down (1.7 m/s), and (18) gives 0.80 m, clipped to the lowest final
+    height (the nominal standing CoM height minus 6 cm). Held, as printed, Talos stands there for good, knees
+    bent 1.25 rad; with `strategy.standing_height_time` = 1 s it rises to (18)'s upper clip once settled (where
+    most starts' rise ends), settling at the same time."""
+    cam = ["run.duration=2.5", "cam.planned_acceleration=true", "cam.inside_weight=0"]
+    runs = _wall_runs(tmp_path, cam, {h: [f"strategy.standing_height_time={h}"] for h in (0.0, 1.0)})
+    spec = get_robot_spec("talos")
+    built = build(load_scenario("wall"))
+    upper, lowest = built.controller.max_height, built.controller.min_height
+    assert load_scenario("wall").strategy.standing_height_time == 0.0
+    held, raised = runs[0.0], runs[1.0]
+    assert held.metrics.events.settled == raised.metrics.events.settled
+    assert abs(held.log["com"][-1, 2] - lowest) < 0.005
+    assert abs(raised.log["com"][-1, 2] - upper) < 0.005
+    knees = [7 + spec.actuated_joints.index(f"leg_{side}_4_joint") for side in ("left", "right")]
+    assert held.log["q"][-1, knees].min() > 1.1 and raised.log["q"][-1, knees].max() < 1.0
+    assert raised.metrics.success and held.metrics.success
+
+
 def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path: Path) -> None:
     """After the hands let go, Talos's shoulders sit at their torque bound and cannot execute the arm motion of
     the (kinematic) CAM optimizer: with the arms adjusted (the paper's set, `cam.arms = true`) the arms held
@@ -381,7 +403,6 @@ def test_the_strategy_s_sized_constants_follow_the_robot_s_size(robot) -> None:
 def test_the_standing_cop_margin_holds_from_the_phase_asked(start: str, margin: float) -> None:
     """``strategy.standing_cop_margin_from``: the feet's 1 cm standing margin from settling (the wall's 3 cm
     margin through the rise) or from the switch on."""
-    from upright.scenarios.build import build
     from upright.scenarios.run import record
 
     built = build(load_scenario("wall", [f"strategy.standing_cop_margin_from={start}", "run.duration=0.5"]))

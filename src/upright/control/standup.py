@@ -140,6 +140,14 @@ class StandUpConfig:
             straight-leg CoM height (0.931 m), and the knees hit their limit (and singularity) at 0 rad.
         min_height_drop: the final height of (18) is at least the nominal standing CoM height minus this (m;
             0.06 at Talos's size).
+        standing_height_time: once settled, a final height of (18) below its upper clip (the nominal standing
+            CoM height plus ``max_height_gain``) is raised to it along a quintic of this duration (s), beyond the
+            paper; 0: (18)'s height held for good, as printed. (18) follows the DCM at the switch: where the CoM
+            is moving down then (on Talos's wall grid 17 % of the standing runs) the rise ends at the lowest
+            clip, knees bent 1.25 rad, and a settled robot that crouched recovers smaller sideways shoves (a
+            knee touches); most starts' (18) lies above the upper clip, so raised there every run stands alike
+            (at the nominal height, 2 cm lower, a 25 N s forward shove is still creeping at 0.05 m/s 2.4 s on).
+            No scenario sets it yet (README, What does not work yet).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
@@ -191,6 +199,7 @@ class StandUpConfig:
     x_th_ratio: float = 0.625
     max_height_gain: float | None = None
     min_height_drop: float | None = None
+    standing_height_time: float = 0.0
     switch_vrp_on_feet: bool = False
     cmp_limit: str = "off"
     cmp_max_offset: float | None = None
@@ -622,6 +631,11 @@ class StandUp:
                     self._plan_com[axis], self._plan_vel[axis], self._plan_acc[axis] = x_next, xd, xdd
                 self._plan_t = t
             com, vel, acc = self._plan_com.copy(), self._plan_vel.copy(), self._plan_acc.copy()
+            settled, z_f = self.events["settled"], self.final_height
+            if cfg.standing_height_time and settled is not None and z_f is not None and z_f < self.max_height:
+                lift = self.max_height - z_f  # standing_height_time: up to (18)'s upper clip once settled
+                sz, dsz, ddsz = quintic(t, settled, cfg.standing_height_time)
+                com[2], vel[2], acc[2] = com[2] + sz * lift, vel[2] + dsz * lift, acc[2] + ddsz * lift
         s, ds, dds = quintic(t, cfg.push_start, cfg.posture_time)
         rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world

@@ -212,6 +212,7 @@ class Scenario:
             ("strategy.x_th_ratio", st.x_th_ratio, 0.0, 1.0, False, True),
             ("strategy.max_height_gain", st.max_height_gain, 0.0, 0.5, False, False),
             ("strategy.min_height_drop", st.min_height_drop, 0.0, 0.5, False, False),
+            ("strategy.standing_height_time", st.standing_height_time, 0.0, 10.0, False, False),
             ("wbc.com_frequency", self.wbc.com_frequency, 0.0, 100.0, False, False),
             ("wbc.com_damping_ratio", self.wbc.com_damping_ratio, 0.0, 10.0, False, False),
             ("wbc.base_frequency", self.wbc.base_frequency, 0.0, 100.0, False, False),
