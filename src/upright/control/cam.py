@@ -114,9 +114,10 @@ class CamConfig:
     would turn every change of regime of the CAM reference into a torque spike; with zero, where the plan
     pitches the trunk back quickly (the far leans on the wall) the hips do not start it, the knees stay locked
     straight under a CoP on the toes and the rise waits for the impedance's error to grow. No scenario sets it
-    yet: on the chair's map it settled three cells 0.3-0.4 s later, and on the wall (with ``inside_weight`` 0)
-    it shortened the issue grid's settle p95 but moved the default start's switch, whose VRP then sent (18) to
-    the lowest final height (README, What does not work yet)."""
+    yet: on the chair's map it settled three cells 0.3-0.4 s later; on the wall (with ``inside_weight`` 0 and
+    `StandUpConfig.standing_height_time` 1 s) it shortened the issue grid's settle p95 (0.99 s against 1.22 s)
+    but lost 4 of the 189 ``wide`` trials and put a relaxed wrench QP in 142 of 500 ``lab`` trials, at the
+    torque bound before the switch (README, What does not work yet)."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
