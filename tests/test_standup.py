@@ -74,8 +74,9 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
     # The plots named after the paper's figures they reproduce (the scenario's [figures]).
     names = {
-        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),
-        # and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise
+        # the wall's and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in
+        # their rise (the wall's for 11 ticks 0.03 s after the switch, the trunk pitching back as planned)
+        "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png", "balance.png"),
         "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
         "g1-chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
@@ -243,7 +244,7 @@ def test_the_switch_on_the_feet_vrp_stands_up_where_the_paper_s_switch_falls(tmp
     acceleration under the optimized trajectory, the paper's switch stands up there too, see the README.)"""
     start = ["initial.com_x=0.25", "wbc.free_joint_torque_rows=true", "strategy.elbow_extension=0", "cam.weight=-1",
              "cam.arms=true", "strategy.cmp_limit=standing", "strategy.standing_cop_margin_from=standing",
-             "wbc.qp.force_weight=[1.0, 1.0, 1.0]", "cam.planned_acceleration=false"]  # fmt: skip
+             "wbc.qp.force_weight=[1.0, 1.0, 1.0]", "cam.planned_acceleration=off"]  # fmt: skip
     paper = run_scenario(load_scenario("wall", [*start, "strategy.switch_vrp_on_feet=false"]), tmp_path / "p",
                          video=False, plots=False)  # fmt: skip
     feet = run_scenario(load_scenario("wall", start), tmp_path / "f", video=False, plots=False)
@@ -299,12 +300,14 @@ def test_with_the_paper_s_switch_the_cam_reference_of_eq20_acts_in_the_rise(tmp_
 
 def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> None:
     """The paper's claim for its CAM optimizer (it supports the rise), at the wall's default start: with the
-    scenario's optimizer ((9) weighted 0.1 in the push, 0.01 from the switch on) Talos settles no later than
-    without an optimizer; with the push's weight kept through the rise it settles later than without (0.734
+    scenario's optimizer ((9) weighted 0.1 in the push, 0.01 from the switch on, 0 while (20) does not act)
+    Talos settles no later than without an optimizer; with the push's weight kept through the rise (and zero
+    acceleration feedforward, as before `cam.planned_acceleration`) it settles later than without (0.734
     against 0.674 s): the waist keeps the forward pitch it took in the push, the base tilted more than the 10
     degrees that count as upright, for 0.06 s after the CoM is over the feet."""
     short = ["run.duration=1.5"]
-    variants = {"shipped": [], "push_weight": ["cam.rising_weight=0.1"], "none": ["strategy.use_cam=false"]}
+    push_weight = ["cam.rising_weight=0.1", "cam.inside_weight=0.1", "cam.planned_acceleration=off"]
+    variants = {"shipped": [], "push_weight": push_weight, "none": ["strategy.use_cam=false"]}
     settled = {}
     for name, sets in variants.items():
         run = run_scenario(load_scenario("wall", [*short, *sets]), tmp_path / name, video=False, plots=False)
@@ -314,39 +317,47 @@ def test_the_wall_s_cam_optimizer_settles_no_later_than_none(tmp_path: Path) -> 
     assert settled["shipped"] <= settled["none"] < settled["push_weight"], settled
 
 
-def test_the_optimized_trunk_keeps_the_plan_s_acceleration_and_the_far_lean_bends_its_knees(tmp_path: Path) -> None:
+def test_the_plan_s_acceleration_under_the_optimized_trunk_settles_the_far_lean_sooner(tmp_path: Path) -> None:
     """Wall at 1.05 m, CoM 0.12 m (a far lean, the pelvis pitched 35 degrees): the plan pitches the trunk back
-    within 0.8 s of the switch. With the optimized trajectory's acceleration feedforward zero (the scenario's,
-    `cam.planned_acceleration = false`) the hips do not start that rotation, the CoP stays on the toes, the
-    knees stay locked straight for a second and the robot has not settled by 1.2 s (1.58 s); with the plan's
-    acceleration the knees bend from 0.4 s and it has settled before 1.0 s (0.95 s; 0.59 s without an
-    optimizer)."""
-    far = ["initial.com_x=0.12", "scene.wall_distance=1.05", "run.duration=1.2"]
+    within 0.8 s of the switch. With the optimized trajectory's acceleration feedforward zero
+    (`cam.planned_acceleration = "off"`) the hips do not start that rotation, the CoP stays on the toes, the
+    knees stay locked straight for a second and the robot has not settled by 1.3 s (1.47 s). With the plan's
+    acceleration from the switch on (``"rising"``, the wall's) the trunk comes upright sooner (6 against 18
+    degrees of base tilt at 1.1 s), the knees still straight, and it settles before 1.1 s (1.03 s); with it in
+    the push too (``"always"``) the knees bend from 0.4 s and it settles before 0.7 s (0.60 s; 0.59 s without
+    an optimizer), but from other starts that costs falls and relaxed wrench QPs (`CamConfig`)."""
+    far = ["initial.com_x=0.12", "scene.wall_distance=1.05", "run.duration=1.3"]
     knee = 7 + get_robot_spec("talos").actuated_joints.index("leg_left_4_joint")
-    runs = _wall_runs(
-        tmp_path, far, {planned: [f"cam.planned_acceleration={str(planned).lower()}"] for planned in (False, True)}
-    )
-    t = runs[True].log["t"]
+    variants = {planned: [f"cam.planned_acceleration={planned}"] for planned in ("off", "rising", "always")}
+    runs = _wall_runs(tmp_path, far, variants)
+    assert load_scenario("wall").cam.planned_acceleration == "rising"
+    t = runs["off"].log["t"]
     early = (t > 0.3) & (t < 1.0)
-    assert runs[False].log["q"][early, knee].max() < 0.05  # locked straight
-    assert runs[False].metrics.events.settled is None
-    assert runs[True].log["q"][np.searchsorted(t, 0.8), knee] > 0.5
-    settled = runs[True].metrics.events.settled
-    assert settled is not None and settled < 1.0
+    for planned in ("off", "rising"):
+        assert runs[planned].log["q"][early, knee].max() < 0.05, planned  # locked straight
+    assert runs["off"].metrics.events.settled is None
+    tilt = {planned: float(tilt_degrees(run.log["q"])[np.searchsorted(t, 1.1)]) for planned, run in runs.items()}
+    assert tilt["rising"] < 10.0 < tilt["off"], tilt
+    rising = runs["rising"].metrics.events.settled
+    assert rising is not None and rising < 1.1
+    assert runs["always"].log["q"][np.searchsorted(t, 0.8), knee] > 0.5
+    always = runs["always"].metrics.events.settled
+    assert always is not None and always < 0.7
 
 
 def test_a_rise_that_ends_crouched_stands_up_to_the_nominal_height_once_settled(tmp_path: Path) -> None:
-    """The wall's default start with the optimizer on the plan's acceleration and (9) weighted 0 while (20) does
-    not act: at the switch the DCM moves down (1.7 m/s), and (18) gives 0.80 m, clipped to the lowest final
-    height (the nominal standing CoM height minus 6 cm). Held, as printed, Talos stands there for good, knees
-    bent 1.25 rad; with `strategy.standing_height_time` = 1 s it rises to (18)'s upper clip once settled (where
-    most starts' rise ends), settling at the same time."""
-    cam = ["run.duration=2.5", "cam.planned_acceleration=true", "cam.inside_weight=0"]
+    """The wall's default start with the optimizer on the plan's acceleration in the push too (``"always"``)
+    and (9) weighted 0 while (20) does not act: at the switch the DCM moves down (1.7 m/s), and (18) gives
+    0.80 m, clipped to the lowest final height (the nominal standing CoM height minus 6 cm). Held, as printed
+    (`strategy.standing_height_time` 0), Talos stands there for good, knees bent 1.25 rad; with 1 s (the
+    wall's) it rises to (18)'s upper clip once settled (where most starts' rise ends), settling at the same
+    time."""
+    cam = ["run.duration=2.5", "cam.planned_acceleration=always", "cam.inside_weight=0"]
     runs = _wall_runs(tmp_path, cam, {h: [f"strategy.standing_height_time={h}"] for h in (0.0, 1.0)})
     spec = get_robot_spec("talos")
     built = build(load_scenario("wall"))
     upper, lowest = built.controller.max_height, built.controller.min_height
-    assert load_scenario("wall").strategy.standing_height_time == 0.0
+    assert load_scenario("wall").strategy.standing_height_time == 1.0
     held, raised = runs[0.0], runs[1.0]
     assert held.metrics.events.settled == raised.metrics.events.settled
     assert abs(held.log["com"][-1, 2] - lowest) < 0.005
@@ -365,7 +376,7 @@ def test_arms_in_the_cam_optimizer_fold_the_trunk_onto_its_joint_limit(tmp_path:
     `strategy.arm_return_time` the waist flexes to 0.43 rad, still 0.35 rad off its limit.)"""
     short = ["run.duration=1.3", "strategy.arm_return_time=1.0"]
     joint = 7 + get_robot_spec("talos").actuated_joints.index("torso_2_joint")
-    as_printed = ["cam.arms=true", "cam.weight=-1", "cam.planned_acceleration=false"]
+    as_printed = ["cam.arms=true", "cam.weight=-1", "cam.planned_acceleration=off"]
     paper = run_scenario(load_scenario("wall", [*short, *as_printed]), tmp_path / "p", video=False, plots=False)
     shipped = run_scenario(load_scenario("wall", short), tmp_path / "s", video=False, plots=False)
     assert paper.log["q"][:, joint].max() > 0.75

@@ -23,8 +23,9 @@ DATA = Path(__file__).parent / "data"
 # The scenarios as they were when the logs were recorded: since, the chair weights (9) on the waist only, the
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
 # limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, the
-# wall weights (9) less from the switch on, and every scenario slows the feedforward's motion to the contact
-# chains' joint speed limits.
+# wall weights (9) less from the switch on (and not at all while (20) does not act, with the plan's
+# acceleration under the optimized trajectory, and stands up to (18)'s upper clip once settled), and every
+# scenario slows the feedforward's motion to the contact chains' joint speed limits.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
@@ -32,6 +33,9 @@ RECORDED_WITH = {
         "strategy.standing_cop_margin_from=standing",
         "strategy.cmp_momentum=false",
         "cam.rising_weight=0.1",
+        "cam.inside_weight=0.1",
+        "cam.planned_acceleration=off",
+        "strategy.standing_height_time=0",
         "wbc.feedforward_speed_limit=1e9",
     ],
     "chair": [

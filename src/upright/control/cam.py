@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.control.motion import motion_solver
+from upright.errors import UprightError
 from upright.jit import kernel, matvec
 from upright.linalg import cholesky, cholesky_solve
 from upright.model import ModelTerms
@@ -86,6 +87,11 @@ class CamReference:
         return self.l_ref.copy(), self.tau_ref.copy()
 
 
+class CamError(UprightError):
+    """A CAM configuration that cannot be used."""
+
+
+PLANNED_ACCELERATION = ("off", "rising", "always")  # CamConfig.planned_acceleration
 RELAXED_CAM_WEIGHT = 1e4  # (rad/s)^2 per (N m s)^2: (9) as a cost where its equality conflicts with the rate limits
 
 
@@ -108,16 +114,17 @@ class CamConfig:
     shrunk support (the CAM reference's regimes ``margin`` and ``inside``; None: ``rising_weight``), beyond the
     paper. There (21) only brings l_c^ref back to zero, and holding the CAM to it keeps the trunk from pitching
     back as the plan does: on Talos's wall grid that made the rise slower than with no optimizer at all.
-    ``planned_acceleration``: the optimized trajectory's acceleration feedforward is the plan's (the base's
-    angular acceleration, the adjusted arm joints'), its departure from the plan followed by the impedance
-    alone; false (the default): zero. The paper does not say which. Differencing the optimizer's rates instead
+    ``planned_acceleration``: when the optimized trajectory's acceleration feedforward is the plan's (the
+    base's angular acceleration, the adjusted arm joints'), its departure from the plan followed by the
+    impedance alone: ``"off"`` (the default), never, the feedforward is zero; ``"rising"``, from the switch on;
+    ``"always"``, push and rise. The paper does not say which. Differencing the optimizer's rates instead
     would turn every change of regime of the CAM reference into a torque spike; with zero, where the plan
     pitches the trunk back quickly (the far leans on the wall) the hips do not start it, the knees stay locked
-    straight under a CoP on the toes and the rise waits for the impedance's error to grow. No scenario sets it
-    yet: on the chair's map it settled three cells 0.3-0.4 s later; on the wall (with ``inside_weight`` 0 and
-    `StandUpConfig.standing_height_time` 1 s) it shortened the issue grid's settle p95 (0.99 s against 1.22 s)
-    but lost 4 of the 189 ``wide`` trials and put a relaxed wrench QP in 142 of 500 ``lab`` trials, at the
-    torque bound before the switch (README, What does not work yet)."""
+    straight under a CoP on the toes and the rise waits for the impedance's error to grow. In the push the
+    plan's acceleration brought nothing and cost: on the wall (with ``inside_weight`` 0 and
+    `StandUpConfig.standing_height_time` 1 s) ``"always"`` lost 4 of the 189 ``wide`` trials and put a relaxed
+    wrench QP in 142 of 500 ``lab`` trials, at the torque bound before the switch; ``"rising"`` has neither.
+    On the chair's map ``"always"`` settled three cells 0.3-0.4 s later (README, CAM)."""
 
     waist_gain: float = 10.0
     arm_gain: float = 10.0
@@ -127,9 +134,20 @@ class CamConfig:
     rising_weight: float | None = None
     inside_weight: float | None = None
     arms: bool = True
-    planned_acceleration: bool = False
+    planned_acceleration: str = "off"
     reference_kd: float = CamReferenceConfig.kd
     reference_kp: float = CamReferenceConfig.kp
+
+    def __post_init__(self) -> None:
+        if self.planned_acceleration not in PLANNED_ACCELERATION:
+            raise CamError(
+                f"cam.planned_acceleration must be one of {', '.join(PLANNED_ACCELERATION)}, "
+                f"got {self.planned_acceleration!r}"
+            )
+
+    def planned_acceleration_in(self, rising: bool) -> bool:
+        """Whether the plan's acceleration is the feedforward in the push (``rising`` false) or the rise."""
+        return self.planned_acceleration == "always" or (rising and self.planned_acceleration == "rising")
 
     def weight_of(self, rising: bool, acting: bool = True) -> float:
         """(9)'s weight in the push (``rising`` false) or from the switch on, where (20) acts (``acting``) or

@@ -142,12 +142,12 @@ class StandUpConfig:
             0.06 at Talos's size).
         standing_height_time: once settled, a final height of (18) below its upper clip (the nominal standing
             CoM height plus ``max_height_gain``) is raised to it along a quintic of this duration (s), beyond the
-            paper; 0: (18)'s height held for good, as printed. (18) follows the DCM at the switch: where the CoM
-            is moving down then (on Talos's wall grid 17 % of the standing runs) the rise ends at the lowest
-            clip, knees bent 1.25 rad, and a settled robot that crouched recovers smaller sideways shoves (a
-            knee touches); most starts' (18) lies above the upper clip, so raised there every run stands alike
-            (at the nominal height, 2 cm lower, a 25 N s forward shove is still creeping at 0.05 m/s 2.4 s on).
-            No scenario sets it yet (README, What does not work yet).
+            paper (`wall`: 1 s); 0: (18)'s height held for good, as printed. (18) follows the DCM at the switch:
+            where the CoM is moving down then (on Talos's wall grid 17 % of the standing runs) the rise ends at
+            the lowest clip, knees bent 1.25 rad, and a settled robot that crouched recovers smaller sideways
+            shoves (a knee touches); most starts' (18) lies above the upper clip, so raised there every run
+            stands alike (at the nominal height, 2 cm lower, a 25 N s forward shove is still creeping at 0.05 m/s
+            2.4 s on). The wall sets it with its CAM settings (`CamConfig`; README, What does not work yet).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
@@ -485,7 +485,8 @@ class StandUp:
         """II-C: the waist (from the start) and the arms whose hands have let go (after, unless
         `CamConfig.arms` is false) induce l_c^ref; the optimized trajectory replaces the planned
         one in the command. The optimizer gives positions and rates; their acceleration feedforward is the
-        plan's, or zero (`CamConfig.planned_acceleration`), and the WBC follows the rest by its impedance.
+        plan's (from the switch on or throughout) or zero (`CamConfig.planned_acceleration`), and the WBC
+        follows the rest by its impedance.
         ``rising``: from the switch on, as for the CAM reference (`CamConfig.weight_of`)."""
         active = self.wbc.active_contact_names(t)
         free = self.wbc.free_joints(active)
@@ -528,7 +529,7 @@ class StandUp:
             mask = self._arm_masks[adjusted_arr.tobytes()] = np.isin(arms, adjusted_arr)
         joints[arms[mask]] = sol.arm_positions[mask]
         joint_vel[arms[mask]] = sol.arm_velocities[mask]
-        planned_acceleration = self.cam_config.planned_acceleration
+        planned_acceleration = self.cam_config.planned_acceleration_in(rising)
         if not planned_acceleration:
             joint_acc[arms[mask]] = 0.0
         reference = record(
