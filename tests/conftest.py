@@ -1,6 +1,10 @@
-"""Shared fixtures: the robots' control models (built once per session) and random states."""
+"""Shared fixtures: the robots' control models (built once per session), random states, and Python's own SIGINT
+handler."""
 
 from __future__ import annotations
+
+import signal
+from collections.abc import Iterator
 
 import pytest
 
@@ -26,3 +30,14 @@ def talos() -> RobotModel:
 def talos_sitting() -> RobotModel:
     """Talos with the backs of its thighs as contacts."""
     return RobotModel(get_robot_spec("talos"), with_geometry=True, with_seat=True)
+
+
+@pytest.fixture
+def python_sigint() -> Iterator[None]:
+    """SIGINT handled by Python's ``default_int_handler`` for the test, whatever the test process inherited (a
+    process started in the background by a shell has SIGINT ignored), and the inherited handler given back."""
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, inherited)

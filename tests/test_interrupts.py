@@ -9,8 +9,8 @@ import pytest
 from upright.interrupts import held
 
 
+@pytest.mark.usefixtures("python_sigint")
 def test_a_sigint_inside_the_block_is_raised_at_deliver_and_the_handler_given_back() -> None:
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     reached = []
     with pytest.raises(KeyboardInterrupt), held() as interrupts:
         interrupts.deliver()  # nothing received yet: nothing raised
@@ -22,6 +22,7 @@ def test_a_sigint_inside_the_block_is_raised_at_deliver_and_the_handler_given_ba
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+@pytest.mark.usefixtures("python_sigint")
 def test_a_sigint_inside_the_block_is_raised_at_its_end_and_nested_blocks_pass_it_outward() -> None:
     reached = []
     with pytest.raises(KeyboardInterrupt):
@@ -34,3 +35,15 @@ def test_a_sigint_inside_the_block_is_raised_at_its_end_and_nested_blocks_pass_i
     with held():
         pass  # no signal: nothing raised
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+@pytest.mark.usefixtures("python_sigint")
+def test_an_ignored_sigint_stays_ignored_inside_the_block() -> None:
+    """Sweep workers ignore SIGINT (their parent handles it): the block neither installs its handler nor
+    raises one afterwards."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with held() as interrupts:
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        signal.raise_signal(signal.SIGINT)
+        interrupts.deliver()
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN

@@ -48,11 +48,11 @@ def _fresh_module(tmp_path: Path):  # type: ignore[no-untyped-def]
     return module
 
 
+@pytest.mark.usefixtures("python_sigint")
 def test_a_ctrl_c_during_a_kernels_compilation_arrives_after_it(tmp_path: Path) -> None:
     """The interrupt is held while numba compiles (an interrupt inside llvmlite's callbacks is swallowed, or
     leaves llvmlite half torn down: the run then went on, or ended in llvmlite's own traceback) and raised once
     the kernel is compiled, so that the kernel is whole and the next call runs it."""
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     module = _fresh_module(tmp_path)
     try:
         with pytest.raises(KeyboardInterrupt):
