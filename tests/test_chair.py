@@ -264,8 +264,9 @@ def test_perched_the_hands_go_behind_the_com(perched) -> None:
 
 def test_from_the_seat_s_front_edge_talos_stands_up(tmp_path) -> None:
     """The perched start of the 0.42 m seat pushes, leaves the seat and the armrests at the switch and stands
-    up with the feet flat (the thighs' line contact carries it until seat-off, as the flat thighs do)."""
-    scenario = load_scenario("chair", ["scene.seat_height=0.42", "run.duration=2.0"])
+    up with the feet flat (the thighs' line contact carries it until seat-off, as the flat thighs do). 2.5 s:
+    settled at 1.0 s, it then stands up from (18)'s lowest final height to its upper clip in 1 s."""
+    scenario = load_scenario("chair", ["scene.seat_height=0.42", "run.duration=2.5"])
     result = run_scenario(scenario, tmp_path, video=False, plots=False)
     m = result.metrics
     assert m.success and not m.fall, m.failure_reason

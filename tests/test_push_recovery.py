@@ -106,19 +106,22 @@ def test_the_wall_rise_recovers_a_10_Ns_shove_in_every_direction(angle: int) -> 
 
 @pytest.mark.parametrize("at", [0.6, 0.8])
 def test_the_chair_rise_recovers_a_10_Ns_backward_shove(at: float) -> None:
-    """The chair's rise (switch 0.41 s, settled 0.79 s unshoven) shoved 10 N s backward, toward the chair: as
-    shipped it stands still again with the feet flat, and so it does with either of two changes alone, the 1 cm
-    CoP margin from the switch on (`strategy.standing_cop_margin_from = "rising"`) and the feedforward slowed
-    to the legs' speed limits (`wbc.feedforward_speed_limit`); with neither (the push's 3 cm margin until
-    settled, the feedforward as printed) the base passes 45 degrees (1.17 s and 1.21 s)."""
-    shove = _shoved(180, 10.0, at, 2.6)
+    """The chair's rise (switch 0.45 s, settled 0.81 s unshoven) shoved 10 N s backward, toward the chair: as
+    shipped it stands still again with the feet flat, and so it does with the 1 cm CoP margin only once settled
+    (`strategy.standing_cop_margin_from = "standing"`) and, with (9) weighted 0.001 while (20) does not act
+    (`cam.inside_weight`), even with the feedforward as printed as well; with the push's weight there too (0.1,
+    the chair before that) those two changes each held it, but with neither the base passed 45 degrees (1.17 s
+    and 1.21 s). 4 s: once settled the chair stands up from (18)'s lowest final height to its upper clip in
+    1 s (`strategy.standing_height_time`)."""
+    shove = _shoved(180, 10.0, at, 4.0)
     late_margin = "strategy.standing_cop_margin_from=standing"
-    for overrides in ([], [late_margin]):
+    neither = [late_margin, "wbc.feedforward_speed_limit=1e9"]
+    for overrides in ([], [late_margin], neither):
         log, metrics = record(build(load_scenario("chair", [*shove, *overrides])))
         assert metrics.success, (overrides, metrics.failure_reason)
         assert log["foot_tilt_deg"][log["t"] >= at].max() < 1.0
-    _, neither = record(build(load_scenario("chair", [*shove, late_margin, "wbc.feedforward_speed_limit=1e9"])))
-    assert neither.fall
+    _, before = record(build(load_scenario("chair", [*shove, *neither, "cam.inside_weight=0.1"])))
+    assert before.fall
 
 
 @pytest.mark.parametrize("angle", range(0, 360, 45))

@@ -74,10 +74,11 @@ def test_every_scenario_stands_up(nominal) -> None:
     assert np.all((cut[:k] - xi[:k]) * cut[:k] <= 0.0)
     # The plots named after the paper's figures they reproduce (the scenario's [figures]).
     names = {
-        # the wall's and the chair's standing balance from the switch on (strategy.cmp_limit = "rising") acts in
-        # their rise (the wall's for 11 ticks 0.03 s after the switch, the trunk pitching back as planned)
+        # the wall's standing balance from the switch on (strategy.cmp_limit = "rising") acts in its rise, for 11
+        # ticks 0.03 s after the switch, the trunk pitching back as planned; the chair's (the same) no longer,
+        # since its waist keeps nearer its plan ((9) weighted 0.001 while (20) does not act)
         "wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png", "balance.png"),
-        "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
+        "chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png"),
         "wall-50n": ("fig13_com_wrench.png", "fig14_tracking.png", "fig15a_cam.png", "fig15b_waist_arm.png"),
         "g1-chair": ("fig11a_com_wrench.png", "fig11b_tracking.png", "cam.png", "waist_arm.png", "balance.png"),
         "g1-wall": ("fig6_com_wrench.png", "fig7_tracking.png", "fig8_cam.png", "fig9_waist_arm.png"),

@@ -24,8 +24,9 @@ DATA = Path(__file__).parent / "data"
 # wall limits the CoM wrench, the wall and the chair have the standing CoP margin from the switch on, and the
 # limit of all three takes the angular momentum into account, the wall weights the QP's vertical force 5x, the
 # wall weights (9) less from the switch on (and not at all while (20) does not act, with the plan's
-# acceleration under the optimized trajectory, and stands up to (18)'s upper clip once settled), and every
-# scenario slows the feedforward's motion to the contact chains' joint speed limits.
+# acceleration under the optimized trajectory), the wall and the chair stand up to (18)'s upper clip once
+# settled (the chair weighting (9) 0.001 while (20) does not act), and every scenario slows the feedforward's
+# motion to the contact chains' joint speed limits.
 RECORDED_WITH = {
     "wall": [
         "wbc.qp.force_weight=[1.0, 1.0, 1.0]",
@@ -43,6 +44,8 @@ RECORDED_WITH = {
         "cam.arms=true",
         "strategy.cmp_momentum=false",
         "strategy.standing_cop_margin_from=standing",
+        "cam.inside_weight=0.1",
+        "strategy.standing_height_time=0",
         "wbc.feedforward_speed_limit=1e9",
     ],
     "wall-50n": ["strategy.cmp_momentum=false", "wbc.feedforward_speed_limit=1e9"],
