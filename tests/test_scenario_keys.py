@@ -60,6 +60,9 @@ def _keys_read(name: str, *sets: str) -> set[str]:
 def test_every_key_is_read_by_a_wall_or_a_chair_run() -> None:
     pushed = ("disturbance.push_duration=0.02", "disturbance.push_time=0.01")  # the push's force, read when it acts
     read = _keys_read("wall", *pushed) | _keys_read("chair", "scene.seat_height=0.42")  # perched: its hands' key
+    # and with the paper's switch, the DCM outside the shrunk support then: (20) acts, and `cam.rising_weight`
+    # (the weight there; `cam.inside_weight` elsewhere in the rise) is read
+    read |= _keys_read("wall", "strategy.switch_vrp_on_feet=false")
     keys = _leaf_keys(WallScene, ChairScene)
     figures = {k for k in keys if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)
     assert keys - figures - read == set()
