@@ -142,12 +142,13 @@ class StandUpConfig:
             0.06 at Talos's size).
         standing_height_time: once settled, a final height of (18) below its upper clip (the nominal standing
             CoM height plus ``max_height_gain``) is raised to it along a quintic of this duration (s), beyond the
-            paper (`wall`: 1 s); 0: (18)'s height held for good, as printed. (18) follows the DCM at the switch:
-            where the CoM is moving down then (on Talos's wall grid 17 % of the standing runs) the rise ends at
-            the lowest clip, knees bent 1.25 rad, and a settled robot that crouched recovers smaller sideways
-            shoves (a knee touches); most starts' (18) lies above the upper clip, so raised there every run
-            stands alike (at the nominal height, 2 cm lower, a 25 N s forward shove is still creeping at 0.05 m/s
-            2.4 s on). The wall sets it with its CAM settings (`CamConfig`; README, What does not work yet).
+            paper (`wall`, `chair`: 1 s); 0: (18)'s height held for good, as printed. (18) follows the DCM at
+            the switch: where the CoM is moving down then (on Talos's wall grid 17 % of the standing runs) the
+            rise ends at the lowest clip, knees bent 1.25 rad, and a settled robot that crouched recovers
+            smaller sideways shoves (a knee touches); most starts' (18) lies above the upper clip, so raised
+            there every run stands alike (at the nominal height, 2 cm lower, a 25 N s forward shove is still
+            creeping at 0.05 m/s 2.4 s on); the chair's rise always ends at the lowest clip. A run then stands
+            still from about settled + this time on (README, What does not work yet).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
