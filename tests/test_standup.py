@@ -346,7 +346,7 @@ def test_the_plan_s_acceleration_under_the_optimized_trunk_settles_the_far_lean_
     assert always is not None and always < 0.7
 
 
-def test_a_rise_that_ends_crouched_stands_up_to_the_nominal_height_once_settled(tmp_path: Path) -> None:
+def test_a_rise_that_ends_crouched_stands_up_to_the_upper_height_clip_once_settled(tmp_path: Path) -> None:
     """The wall's default start with the optimizer on the plan's acceleration in the push too (``"always"``)
     and (9) weighted 0 while (20) does not act: at the switch the DCM moves down (1.7 m/s), and (18) gives
     0.80 m, clipped to the lowest final height (the nominal standing CoM height minus 6 cm). Held, as printed
