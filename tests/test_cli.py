@@ -147,12 +147,12 @@ def test_a_directory_named_like_a_scenario_does_not_shadow_it(tmp_path: Path) ->
 
 
 def test_capture_prints_the_least_trunk_excursion_per_shove() -> None:
-    """`upright capture talos`: the flywheel model's numbers, then per impulse the least trunk excursion forward
+    """`upright capture talos`: the flywheel model's numbers, then per impulse the least base tilt forward
     and backward at the torso's height and through the CoM (`upright.capture`), '-' where no recovery exists."""
     result = upright("capture", "talos", "--impulses", "10,30,60")
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0].startswith("talos: 90.3 kg") and "J = 7.51 kg m^2" in lines[0]
+    assert lines[0].startswith("talos: 90.3 kg") and "J = 4.94 kg m^2" in lines[0] and "J_w = 2.42 kg m^2" in lines[0]
     rows = {float(line.split()[0]): line.split()[1:] for line in lines[4:]}
     assert set(rows) == {10.0, 30.0, 60.0}
     assert all(float(x) < 1.0 for x in rows[10.0])  # a light shove: hardly any trunk
@@ -180,7 +180,7 @@ def _synthetic_run(path: Path, robot: str, t: list[float], x: list[float], xdot:
 
 
 def test_capture_from_a_run_bounds_the_state_it_reached(tmp_path: Path) -> None:
-    """`upright capture talos --from RUN --at EVENT|T`: the least trunk excursion from the run's CoM, CoM velocity
+    """`upright capture talos --from RUN --at EVENT|T`: the least base tilt from the run's CoM, CoM velocity
     and angular momentum at the first tick at or after that time. A state at rest over the feet needs no trunk;
     the state a 30 N s shove at the torso leaves (CoM over the feet moving at I/m, L = I times the lever) needs what
     the shove table says for it (the same bound reached from the impulse instead of from a state)."""

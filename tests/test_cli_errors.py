@@ -92,6 +92,10 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("capture: --at alone", lambda t: ["capture", "talos", "--at", "switch"], "--at needs --from RUN_DIR"),
     ("capture: --from with shoves", lambda t: ["capture", "talos", "--from", str(t), "--impulses", "30"],
      "--from bounds a run's state: it takes no --impulses or --lever"),
+    ("capture: DCM margin too wide", lambda t: ["capture", "talos", "--dcm-margin", "0.1"],
+     "--dcm-margin must be within [0, 0.097) m"),
+    ("capture: margin after the horizon", lambda t: ["capture", "talos", "--margin-after", "3"],
+     "--margin-after within [0, 2.5] s"),
 ]  # fmt: skip
 
 

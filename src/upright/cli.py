@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
     capture = sub.add_parser(
         "capture",
-        help="the least trunk excursion with which a robot could recover shoves without a step (a bound)",
+        help="the least base tilt with which a robot could recover shoves without a step (a bound)",
     )
     capture.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
     capture.add_argument(
@@ -79,6 +79,17 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="M",
         help="height of the shove above the CoM (m; default: the torso link's CoM, where scenario pushes act)",
+    )
+    capture.add_argument(
+        "--dcm-margin",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="keep the DCM this far inside the usable CoP range from --margin-after on (m; default: 0, only its end "
+        "in the range)",
+    )
+    capture.add_argument(
+        "--margin-after", type=float, default=0.3, metavar="T", help="with --dcm-margin: from when (s; default: 0.3)"
     )
     capture.add_argument(
         "--from",
@@ -332,9 +343,16 @@ def _cmd_robots() -> int:
 
 
 def _cmd_capture(args: argparse.Namespace) -> int:
-    """Print `upright.capture`'s least trunk excursion per shove, forward and backward, at the lever and
+    """Print `upright.capture`'s least base tilt per shove, forward and backward, at the lever and
     through the CoM."""
-    from upright.capture import CaptureError, least_trunk_excursion, push_lever, robot_flywheel
+    from upright.capture import (
+        CAPTURE_HORIZON,
+        CaptureError,
+        least_trunk_excursion,
+        margin_fits,
+        push_lever,
+        robot_flywheel,
+    )
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
 
@@ -352,22 +370,33 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     robot = RobotModel(get_robot_spec(args.name), with_geometry=run is None)
     model = robot_flywheel(robot, args.cop_margin)
     lo, hi = model.cop_range
+    if not margin_fits(model, args.dcm_margin, args.margin_after):
+        raise CaptureError(
+            f"--dcm-margin must be within [0, {(hi - lo) / 2.0:.3f}) m (half the CoP range) and --margin-after "
+            f"within [0, {CAPTURE_HORIZON:g}] s (the horizon)"
+        )
+    waist = model.waist
     print(
-        f"{args.name}: {model.mass:.1f} kg, CoM {model.height:.3f} m above the soles, J = {model.inertia:.2f} kg m^2 "
-        f"(the trunk about the hips), CoP {lo:+.3f} to {hi:+.3f} m, the hips' pitch {model.max_moment:.0f} N m"
+        f"{args.name}: {model.mass:.1f} kg, CoM {model.height:.3f} m above the soles, CoP {lo:+.3f} to {hi:+.3f} m; "
+        f"L = J theta' + J_w phi' + K c' with J = {model.inertia:.2f} kg m^2 (the base turning, the CoM still; the "
+        f"hips' pitch {model.max_moment:.0f} N m), K = {model.com_momentum:.2f} N m s per m/s (the CoM moving), "
+        + (
+            "no waist pitch joint"
+            if waist is None
+            else f"J_w = {waist.inertia:.2f} kg m^2 (the waist's pitch, {waist.max_moment:.1f} N m, "
+            f"{waist.angle_range[0]:+.2f} to {waist.angle_range[1]:+.2f} rad)"
+        )
     )
+    margin = {"dcm_margin": args.dcm_margin, "margin_after": args.margin_after}
     if run is not None:
-        return _capture_from_run(model, *run)
+        return _capture_from_run(model, *run, **margin)
     lever = push_lever(robot) if args.lever is None else args.lever
-    print(
-        "least trunk excursion (deg) that recovers the shove without a step; '-': none within 90 deg (upright.capture)"
-    )
+    print("least base tilt (deg) that recovers the shove without a step; '-': none within 90 deg (upright.capture)")
     print(f"  impulse    {lever:.2f} m above the CoM     through the CoM")
     print("  (N s)      forward   backward          forward   backward")
 
     def cell(impulse: float, arm: float, sign: float) -> str:
-        xi0, l0 = model.shove(impulse, arm)
-        rec = least_trunk_excursion(model, sign * xi0, sign * l0)
+        rec = least_trunk_excursion(model, model.shove(sign * impulse, arm), **margin)
         return f"{math.degrees(rec.peak_angle):7.1f}" if rec.feasible else "      -"
 
     for impulse in impulses:
@@ -414,15 +443,16 @@ def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, fl
     return label, float(t[k]), float(log["com"][k, 0]), float(log["com_velocity"][k, 0]), float(log["cam"][k, 1])
 
 
-def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: float, cam: float) -> int:
-    """Print the least trunk excursion from a run's state (`_capture_run`)."""
-    from upright.capture import least_trunk_excursion
+def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: float, cam: float, **margin: float) -> int:
+    """Print the least base tilt from a run's state (`_capture_run`); ``margin``: `least_trunk_excursion`'s
+    ``dcm_margin`` and ``margin_after``."""
+    from upright.capture import Start, least_trunk_excursion
 
     xi = model.dcm(x, xdot)
-    rec = least_trunk_excursion(model, xi, cam)
+    rec = least_trunk_excursion(model, Start(x, xdot, cam), **margin)
     bound = f"{math.degrees(rec.peak_angle):.1f} deg" if rec.feasible else "none within 90 deg"
     print(f"from the run at {t:.3f} s{label}: CoM x {x:+.3f} m, {xdot:+.3f} m/s, DCM {xi:+.3f} m, L_y {cam:+.2f} N m s")
-    print(f"least trunk excursion that recovers it without a step (upright.capture): {bound}")
+    print(f"least base tilt that recovers it without a step (upright.capture): {bound}")
     return 0
 
 
