@@ -152,13 +152,20 @@ def test_capture_prints_the_least_trunk_excursion_per_shove() -> None:
     result = upright("capture", "talos", "--impulses", "10,30,60")
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0].startswith("talos: 90.3 kg") and "J = 4.94 kg m^2" in lines[0] and "J_w = 2.42 kg m^2" in lines[0]
+    assert (
+        lines[0].startswith("talos: 90.3 kg") and "J = 4.94 kg m^2" in lines[0] and "J_waist = 2.42 kg m^2" in lines[0]
+    )
+    assert "J_arms = 0.49 kg m^2" in lines[0]
     rows = {float(line.split()[0]): line.split()[1:] for line in lines[4:]}
     assert set(rows) == {10.0, 30.0, 60.0}
     assert all(float(x) < 1.0 for x in rows[10.0])  # a light shove: hardly any trunk
     at_torso, through_com = float(rows[30.0][0]), float(rows[30.0][2])
     assert at_torso > 30.0 > through_com  # the shove's own angular momentum costs tens of degrees
     assert rows[60.0] == ["-", "-", "-", "-"]  # beyond any recovery without a step
+    rigid = upright("capture", "talos", "--impulses", "30", "--rigid-arms")
+    assert rigid.returncode == 0, rigid.stderr
+    assert "J_waist" in rigid.stdout and "J_arms" not in rigid.stdout
+    assert float(rigid.stdout.splitlines()[-1].split()[1]) > at_torso + 1.0  # the elbows' flywheel helps
 
 
 def _synthetic_run(path: Path, robot: str, t: list[float], x: list[float], xdot: list[float], cam: list[float]) -> Path:

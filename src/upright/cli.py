@@ -92,6 +92,16 @@ def _parser() -> argparse.ArgumentParser:
         "--margin-after", type=float, default=0.3, metavar="T", help="with --dcm-margin: from when (s; default: 0.3)"
     )
     capture.add_argument(
+        "--rigid-arms",
+        action="store_true",
+        help="hold the arms rigid on the trunk (the bound without the arms' flywheel, for comparison)",
+    )
+    capture.add_argument(
+        "--velocity-limits",
+        action="store_true",
+        help="hold every joint within its URDF velocity limit (a real motor's; the simulator does not enforce them)",
+    )
+    capture.add_argument(
         "--from",
         dest="from_run",
         type=Path,
@@ -368,24 +378,25 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         raise CaptureError("--impulses must be > 0 N s and --cop-margin within [0, 0.05) m")
     run = _capture_run(args) if args.from_run is not None else None
     robot = RobotModel(get_robot_spec(args.name), with_geometry=run is None)
-    model = robot_flywheel(robot, args.cop_margin)
+    model = robot_flywheel(robot, args.cop_margin, arms=not args.rigid_arms, velocity_limits=args.velocity_limits)
     lo, hi = model.cop_range
     if not margin_fits(model, args.dcm_margin, args.margin_after):
         raise CaptureError(
             f"--dcm-margin must be within [0, {(hi - lo) / 2.0:.3f}) m (half the CoP range) and --margin-after "
             f"within [0, {CAPTURE_HORIZON:g}] s (the horizon)"
         )
-    waist = model.waist
+    joints = [
+        f"J_{j.name} = {j.inertia:.2f} kg m^2 ({j.max_moment:.1f} N m, {j.angle_range[0]:+.2f} to "
+        f"{j.angle_range[1]:+.2f} rad)"
+        for j in model.joints
+    ]
     print(
         f"{args.name}: {model.mass:.1f} kg, CoM {model.height:.3f} m above the soles, CoP {lo:+.3f} to {hi:+.3f} m; "
-        f"L = J theta' + J_w phi' + K c' with J = {model.inertia:.2f} kg m^2 (the base turning, the CoM still; the "
-        f"hips' pitch {model.max_moment:.0f} N m), K = {model.com_momentum:.2f} N m s per m/s (the CoM moving), "
-        + (
-            "no waist pitch joint"
-            if waist is None
-            else f"J_w = {waist.inertia:.2f} kg m^2 (the waist's pitch, {waist.max_moment:.1f} N m, "
-            f"{waist.angle_range[0]:+.2f} to {waist.angle_range[1]:+.2f} rad)"
-        )
+        f"L = J theta' + sum_j J_j phi_j' + K c' with J = {model.inertia:.2f} kg m^2 (the base turning, the CoM "
+        f"still; the hips' pitch {model.max_moment:.0f} N m), K = {model.com_momentum:.2f} N m s per m/s (the CoM "
+        "moving), "
+        + (", ".join(joints) if joints else "no joint pitching the upper body or the arms")
+        + ("" if model.rate_limits is None else f"; {len(model.rate_limits.names)} joints within their velocity limits")
     )
     margin = {"dcm_margin": args.dcm_margin, "margin_after": args.margin_after}
     if run is not None:
