@@ -168,6 +168,19 @@ def test_capture_prints_the_least_trunk_excursion_per_shove() -> None:
     assert float(rigid.stdout.splitlines()[-1].split()[1]) > at_torso + 1.0  # the elbows' flywheel helps
 
 
+def test_capture_whole_body_prints_the_linear_body_s_bound_on_the_torso_and_the_pelvis() -> None:
+    """`upright capture talos --whole-body`: the linearized whole body's joints, then per impulse the least
+    base tilt forward and backward on the torso and on the pelvis; a flywheel-only option is refused in a line."""
+    result = upright("capture", "talos", "--whole-body", "--impulses", "20")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "9 joints" in lines[0] and "torso_2_joint" in lines[0] and "upright.linear_body" in lines[1]
+    row = lines[-1].split()
+    assert float(row[0]) == 20.0 and all(float(x) < 1.0 for x in row[1:])  # a light shove: hardly any tilt
+    refused = upright("capture", "talos", "--whole-body", "--rigid-arms")
+    assert refused.returncode == 2 and refused.stderr.strip() == "upright: error: --whole-body takes no --rigid-arms"
+
+
 def _synthetic_run(path: Path, robot: str, t: list[float], x: list[float], xdot: list[float], cam: list[float]) -> Path:
     """A run folder as `upright run` writes it, with only what `upright capture --from` and `load_run` read."""
     import numpy as np

@@ -44,10 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import scipy.optimize
-import scipy.sparse as sp
 
 from upright.errors import UprightError
+from upright.linear_program import LinearProgram
 from upright.model import RobotModel
 from upright.physics import GRAVITY
 
@@ -189,75 +188,6 @@ CAPTURE_HORIZON = 2.5  # s: by then the robot stands still again, upright
 PEAK_SLACK = 1e-3  # rad: how far the returned trajectory's peak may exceed the least one (see least_trunk_excursion)
 
 
-class _Rows:
-    """Sparse linear rows ``sum coefficient * x[index] (= or <=) rhs`` over a `_Program`'s vector."""
-
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.cols: list[np.ndarray] = []
-        self.vals: list[np.ndarray] = []
-        self.rhs: list[np.ndarray] = []
-        self.count = 0
-
-    def add(self, terms: Sequence[tuple[np.ndarray, float]], rhs: float | np.ndarray) -> None:
-        n = len(terms[0][0])
-        r = self.count + np.arange(n)
-        for index, coefficient in terms:
-            self.rows.append(r)
-            self.cols.append(index)
-            self.vals.append(np.full(n, coefficient))
-        self.rhs.append(np.broadcast_to(np.asarray(rhs, float), (n,)))
-        self.count += n
-
-    def matrix(self, size: int) -> tuple[sp.csr_matrix, np.ndarray]:
-        a = sp.csr_matrix(
-            (np.concatenate(self.vals), (np.concatenate(self.rows), np.concatenate(self.cols))),
-            shape=(self.count, size),
-        )
-        return a, np.concatenate(self.rhs)
-
-
-class _Program:
-    """The linear program's variables as named blocks of one vector, its equality and its ``<=`` rows."""
-
-    def __init__(self, sizes: dict[str, int]) -> None:
-        self.block: dict[str, slice] = {}
-        start = 0
-        for name, size in sizes.items():
-            self.block[name] = slice(start, start + size)
-            start += size
-        self.size = start
-        self.equalities, self.inequalities = _Rows(), _Rows()
-
-    def at(self, name: str, k: np.ndarray | int) -> np.ndarray:
-        """The vector indices of block ``name``'s entries ``k``."""
-        return self.block[name].start + np.atleast_1d(np.asarray(k))
-
-    def _terms(self, terms: Sequence[tuple[str, np.ndarray | int, float]]) -> list[tuple[np.ndarray, float]]:
-        indices = [self.at(name, k) for name, k, _ in terms]
-        n = max(len(i) for i in indices)
-        return [(np.broadcast_to(i, (n,)), c) for i, (_, _, c) in zip(indices, terms, strict=True)]
-
-    def equal(self, terms: Sequence[tuple[str, np.ndarray | int, float]], rhs: float | np.ndarray = 0.0) -> None:
-        """Rows ``sum coefficient * block[k] = rhs``, one per entry of the index arrays (a scalar index repeats)."""
-        self.equalities.add(self._terms(terms), rhs)
-
-    def at_most(self, terms: Sequence[tuple[str, np.ndarray | int, float]], rhs: float | np.ndarray = 0.0) -> None:
-        """Rows ``sum coefficient * block[k] <= rhs``, as `equal`."""
-        self.inequalities.add(self._terms(terms), rhs)
-
-    def solve(self, cost: dict[str, float], bounds: np.ndarray) -> np.ndarray | None:
-        """The vector minimizing ``sum cost[name] * sum(block)`` within the rows and ``bounds`` (size x 2), by
-        HiGHS; None where there is none."""
-        c = np.zeros(self.size)
-        for name, weight in cost.items():
-            c[self.block[name]] = weight
-        a_eq, b_eq = self.equalities.matrix(self.size)
-        a_ub, b_ub = self.inequalities.matrix(self.size)
-        res = scipy.optimize.linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
-        return res.x if res.status == 0 else None
-
-
 def margin_fits(model: Flywheel, dcm_margin: float, margin_after: float, horizon: float = CAPTURE_HORIZON) -> bool:
     """Whether `least_trunk_excursion` takes ``dcm_margin`` (m) from ``margin_after`` (s) on: at least 0 and
     less than half the usable CoP range, from within the horizon."""
@@ -293,7 +223,7 @@ def least_trunk_excursion(
     sizes = {"xi": n + 1, "zeta": n + 1, "L": n + 1, "p": n, "tau": n}
     for w in wheels:
         sizes |= {f"l_{w}": n + 1, f"theta_{w}": n + 1, f"u_{w}": n, f"effort_{w}": n}
-    lp = _Program(sizes | {"peak": 1})
+    lp = LinearProgram(sizes | {"peak": 1})
     k, kn = np.arange(n), np.arange(n + 1)
     a, mg = math.exp(model.omega * dt), model.mass * GRAVITY
     for name, grow in (("xi", a), ("zeta", 1.0 / a)):  # the CoM's components, driven by the CMP p + tau / (m g)
@@ -440,11 +370,13 @@ class JointMotion:
 class SagittalMotions:
     """The generalized velocities (nv, Pinocchio's) of the module docstring at a posture, each with the soles
     still and the joints not named at rest: ``base`` turns the base at 1 rad/s about world y with the CoM still,
-    ``com`` moves the CoM at 1 m/s along x with the base not turning, and ``joints`` the `JointMotion` of the
-    waist's pitch (`waist_pitch_joint`) and of the arms' (`arm_pitch_joints`), where the robot has them."""
+    ``com`` moves the CoM at 1 m/s along x with the base not turning, ``height`` the same along z, and ``joints``
+    the `JointMotion` of the waist's pitch (`waist_pitch_joint`) and of the arms' (`arm_pitch_joints`), where the
+    robot has them."""
 
     base: np.ndarray
     com: np.ndarray
+    height: np.ndarray
     joints: tuple[JointMotion, ...]
 
 
@@ -483,6 +415,7 @@ def sagittal_motions(robot: RobotModel, q: np.ndarray, *, arms: bool = True) -> 
     return SagittalMotions(
         base=solve(np.r_[soles, zero, y]),
         com=solve(np.r_[soles, x, zero]),
+        height=solve(np.r_[soles, np.array([0.0, 0.0, 1.0]), zero]),
         joints=tuple(
             JointMotion(name, tuple(joints), solve(np.r_[soles, zero, zero], joints))
             for name, joints in pitching.items()
@@ -558,9 +491,9 @@ def _joint_of(model: pin.Model, velocity_index: int) -> int:
     return next(j for j in range(1, model.njoints) if model.joints[j].idx_v == velocity_index)
 
 
-def push_lever(robot: RobotModel) -> float:
-    """How far above the whole body's CoM (m) a push on ``RobotSpec.torso_link`` acts, standing: the push
-    of ``disturbance.push_*`` acts at that body's CoM in MuJoCo (``xipos``)."""
+def push_point(robot: RobotModel, link: str | None = None) -> np.ndarray:
+    """Where a push on ``link`` (default ``RobotSpec.torso_link``) acts on the standing robot (m, world): the
+    push of ``disturbance.push_*`` acts at that body's CoM in MuJoCo (``xipos``)."""
     import mujoco
 
     from upright.sim.scene import FloorScene
@@ -569,5 +502,10 @@ def push_lever(robot: RobotModel) -> float:
     q = robot.standing_configuration()
     sim = Simulator(robot, FloorScene())
     sim.reset(q)
-    body = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, robot.spec.torso_link)
-    return float(sim.data.xipos[body][2] - robot.com(q)[2])
+    body = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, link or robot.spec.torso_link)
+    return np.array(sim.data.xipos[body], float)
+
+
+def push_lever(robot: RobotModel) -> float:
+    """How far above the whole body's CoM (m) a push on ``RobotSpec.torso_link`` acts, standing (`push_point`)."""
+    return float(push_point(robot)[2] - robot.com(robot.standing_configuration())[2])

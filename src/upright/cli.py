@@ -97,6 +97,12 @@ def _parser() -> argparse.ArgumentParser:
         help="hold the arms rigid on the trunk (the bound without the arms' flywheel, for comparison)",
     )
     capture.add_argument(
+        "--whole-body",
+        action="store_true",
+        help="the whole body's sagittal dynamics linearized at standing, every joint's torque bounded "
+        "(upright.linear_body), instead of the flywheels; shoves on the torso and on the pelvis",
+    )
+    capture.add_argument(
         "--velocity-limits",
         action="store_true",
         help="hold every joint within its URDF velocity limit (a real motor's; the simulator does not enforce them)",
@@ -376,6 +382,8 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         raise CaptureError(f"--impulses must be numbers separated by commas, got {args.impulses!r}") from None
     if not impulses or min(impulses) <= 0.0 or not 0.0 <= args.cop_margin < 0.05:
         raise CaptureError("--impulses must be > 0 N s and --cop-margin within [0, 0.05) m")
+    if args.whole_body:
+        return _capture_whole_body(args, impulses)
     run = _capture_run(args) if args.from_run is not None else None
     robot = RobotModel(get_robot_spec(args.name), with_geometry=run is None)
     model = robot_flywheel(robot, args.cop_margin, arms=not args.rigid_arms, velocity_limits=args.velocity_limits)
@@ -413,6 +421,45 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     for impulse in impulses:
         row = [cell(impulse, arm, sign) for arm in (lever, 0.0) for sign in (1.0, -1.0)]
         print(f"  {impulse:6.1f}    {row[0]}   {row[1]}          {row[2]}   {row[3]}")
+    return 0
+
+
+def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
+    """Print `upright.linear_body`'s least base tilt per shove, forward and backward, on the torso and on the
+    pelvis (each at its body's CoM, where scenario pushes act)."""
+    from upright.capture import CaptureError
+    from upright.linear_body import least_base_tilt, linear_body, shove_rate
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+
+    others = {
+        "--from": args.from_run is not None,
+        "--lever": args.lever is not None,
+        "--dcm-margin": args.dcm_margin != 0.0,
+        "--rigid-arms": args.rigid_arms,
+        "--velocity-limits": args.velocity_limits,
+    }
+    if any(others.values()):
+        raise CaptureError(f"--whole-body takes no {', '.join(k for k, v in others.items() if v)}")
+    robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
+    body = linear_body(robot, args.cop_margin)
+    lo, hi = body.cop_range
+    print(
+        f"{args.name}: {body.mass:.1f} kg, CoM {body.height:.3f} m above the soles, CoP {lo:+.3f} to {hi:+.3f} m; "
+        f"the motions {', '.join(body.motions)} (the CoM's height held) driven by {len(body.joints)} joints "
+        f"({', '.join(body.joints)}) at 75 % of their effort"
+    )
+    print("least base tilt (deg) that recovers the shove without a step; '-': none within 90 deg (upright.linear_body)")
+    print("  impulse    on the torso              on the pelvis")
+    print("  (N s)      forward   backward        forward   backward")
+
+    def cell(impulse: float, link: str | None) -> str:
+        rec = least_base_tilt(body, shove_rate(body, robot, impulse, link))
+        return f"{math.degrees(rec.peak_angle):7.1f}" if rec.feasible else "      -"
+
+    for impulse in impulses:
+        row = [cell(sign * impulse, link) for link in (None, robot.base_link) for sign in (1.0, -1.0)]
+        print(f"  {impulse:6.1f}    {row[0]}   {row[1]}        {row[2]}   {row[3]}", flush=True)
     return 0
 
 
