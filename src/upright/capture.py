@@ -459,15 +459,13 @@ def robot_flywheel(
         shared = (max(lo for lo, _ in rooms), min(hi for _, hi in rooms))
         return JointWheel(motion.name, momentum(motion.velocity), torque_limit_fraction * effort, shared)
 
-    com = pin.centerOfMass(model, data, q)
-    centre = np.mean([robot.frame_placement(q, s.name).translation for s in robot.spec.soles], axis=0)
-    (lo, hi), _ = robot.support_box(cop_margin)
+    height, cop_range = standing_support(robot, q, cop_margin)
     moment = torque_limit_fraction * sum(float(model.effortLimit[idx]) for idx, _ in hip_pitch_joints(robot, q))
     return Flywheel(
         robot.mass,
-        float(com[2] - centre[2]),
+        height,
         momentum(motions.base),
-        (lo - centre[0], hi - centre[0]),
+        cop_range,
         moment,
         com_momentum=momentum(motions.com),
         joints=tuple(wheel(m) for m in motions.joints),
@@ -475,15 +473,30 @@ def robot_flywheel(
     )
 
 
+MOVING = 1e-3  # rad/s per unit of a motion: a joint that moves less in every motion is not one of the model's
+
+
+def moving_joints(rates: np.ndarray) -> np.ndarray:
+    """The actuated joints (indices into `RobotModel.joint_names`) that move in some column of ``rates``
+    (actuated joints x motions) by more than `MOVING`: slower, no limit of rad/s or N m binds within a model."""
+    return np.flatnonzero(np.abs(rates).max(axis=1) > MOVING)
+
+
+def standing_support(robot: RobotModel, q: np.ndarray, cop_margin: float) -> tuple[float, tuple[float, float]]:
+    """The CoM's height above the soles at ``q`` (m) and the soles' x range shrunk by ``cop_margin`` (m;
+    `RobotModel.support_box`) about the feet centre."""
+    centre = np.mean([robot.frame_placement(q, s.name).translation for s in robot.spec.soles], axis=0)
+    (lo, hi), _ = robot.support_box(cop_margin)
+    return float(robot.com(q)[2] - centre[2]), (float(lo - centre[0]), float(hi - centre[0]))
+
+
 def _rate_limits(robot: RobotModel, motions: SagittalMotions) -> RateLimits:
-    """`RateLimits` of every actuated joint that moves in ``motions`` (by more than 1 mrad/s per unit of one of
-    them: slower, a limit of rad/s cannot bind within the model), at its URDF velocity limit."""
-    model = robot.model
+    """`RateLimits` of every actuated joint that moves in ``motions`` (`moving_joints`) and has a URDF velocity
+    limit, at that limit."""
     rates = np.column_stack([motions.base[6:], motions.com[6:]] + [m.velocity[6:] for m in motions.joints])
-    limits = np.asarray(model.velocityLimit[6:], float)
-    moving = np.flatnonzero((np.abs(rates).max(axis=1) > 1e-3) & np.isfinite(limits) & (limits > 0.0))
-    names = tuple(model.names[_joint_of(model, 6 + int(i))] for i in moving)
-    return RateLimits(names, rates[moving], limits[moving])
+    limits = np.asarray(robot.model.velocityLimit[6:], float)
+    moving = np.intersect1d(moving_joints(rates), np.flatnonzero(np.isfinite(limits) & (limits > 0.0)))
+    return RateLimits(tuple(robot.joint_names[i] for i in moving), rates[moving], limits[moving])
 
 
 def _joint_of(model: pin.Model, velocity_index: int) -> int:

@@ -47,15 +47,16 @@ from upright.capture import (
     PEAK_SLACK,
     CaptureError,
     _joint_of,
+    moving_joints,
     push_point,
     sagittal_motions,
+    standing_support,
 )
 from upright.linear_program import LinearProgram
 from upright.model import RobotModel
 from upright.physics import GRAVITY
 
 FINITE_DIFFERENCE_STEP = 1e-5  # rad or m along each motion, for K
-MOVING = 1e-3  # rad/s per unit of a motion: a joint that moves less in every motion is not one of the model's
 
 
 @dataclass(frozen=True)
@@ -111,8 +112,6 @@ def linear_body(
 
     names, v = basis(q0)
     nv, n = model.nv, model.nv - 6
-    m = pin.crba(model, data, q0)
-    m = np.triu(m) + np.triu(m, 1).T
     pin.computeJointJacobians(model, data, q0)
     pin.updateFramePlacements(model, data)
     soles = np.vstack(
@@ -136,28 +135,25 @@ def linear_body(
             for j in range(v.shape[1])
         ]
     )
-    moving = np.flatnonzero(np.abs(v[6:]).max(axis=1) > MOVING)
-    joint_names = tuple(model.names[_joint_of(model, 6 + int(i))] for i in moving)
+    moving = moving_joints(v[6:])
     iq = [model.joints[_joint_of(model, 6 + int(i))].idx_q for i in moving]
     room = np.column_stack([model.lowerPositionLimit[iq] - q0[iq], model.upperPositionLimit[iq] - q0[iq]])
     pin.ccrba(model, data, q0, np.zeros(nv))
-    com = pin.centerOfMass(model, data, q0)
-    centre = np.mean([robot.frame_placement(q0, s.name).translation for s in robot.spec.soles], axis=0)
-    (lo, hi), _ = robot.support_box(cop_margin)
+    height, cop_range = standing_support(robot, q0, cop_margin)
     return LinearBody(
         motions=names,
         velocity=v,
-        mass_matrix=v.T @ m @ v,
+        mass_matrix=v.T @ robot.mass_matrix(q0) @ v,
         stiffness=stiffness,
-        joints=joint_names,
+        joints=tuple(robot.joint_names[i] for i in moving),
         actuation=v[6:][moving].T,
         standing_torque=tau0[moving],
         torque_limit=torque_limit_fraction * np.asarray(model.effortLimit[6:][moving], float),
         angle_room=room,
         momentum=data.Ag[4] @ v,
         mass=robot.mass,
-        height=float(com[2] - centre[2]),
-        cop_range=(float(lo - centre[0]), float(hi - centre[0])),
+        height=height,
+        cop_range=cop_range,
         friction=friction,
     )
 
