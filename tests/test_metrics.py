@@ -153,6 +153,20 @@ def test_a_push_after_standing_gives_two_seconds_after_its_end_to_stand_still_ag
     assert not late.success and "after the 5.60 s deadline" in late.failure_reason
 
 
+def test_a_bow_past_45_degrees_is_a_fall_even_when_the_robot_stands_still_again_and_its_peak_is_told() -> None:
+    """The base pitching back to 55 degrees and up again, the CoM over the feet throughout (the 30 N s backward
+    shove on the torso after the wall run): it counts as a fall, and the metrics say how far and when."""
+    n = 600
+    s = np.arange(n) * DT
+    pitch = np.radians(-55.0 * np.sin(np.pi * (s - 3.5) / 1.6) * ((s >= 3.5) & (s <= 5.1)))
+    m = _evaluate(_still(n), pitch=pitch, push=(3.5, 3.6))
+    assert m.fall and not m.success and "tilted more than 45 degrees" in (m.failure_reason or "")
+    assert m.max_base_tilt_deg == pytest.approx(55.0, abs=0.05)
+    assert m.max_base_tilt_time == pytest.approx(4.3, abs=DT)
+    assert m.events.settled is not None and m.events.settled < 5.2  # standing still again: what the CLI shows
+    assert _evaluate(_still(n)).max_base_tilt_deg == pytest.approx(0.0, abs=1e-9)
+
+
 def test_a_push_after_3_1_s_must_find_the_robot_standing() -> None:
     com = _shoved(600, (0, 320))  # never standing before 3.2 s, then a push at 3.5 s
     m = _evaluate(com, push=(3.5, 3.6))

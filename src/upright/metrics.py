@@ -83,6 +83,8 @@ class Metrics:
     max_com_vel_x: float
     max_torque_ratio: float
     max_foot_tilt_deg: float
+    max_base_tilt_deg: float
+    max_base_tilt_time: float | None
     final_com: list[float]
     standing_com_height: float
     qp_failures: int
@@ -207,6 +209,7 @@ def evaluate(
                 if kind == "body_touched":
                     touched = sorted(touching[k] - allowed_bodies(k))
                     reason += f" ({', '.join(touched)})"
+    peak = int(np.argmax(tilt)) if n else 0
     if category == "fell" and fall_at is not None:
         category = fall_direction(com[fall_at, :2] - support.centre)
     fall = fall_at is not None
@@ -263,6 +266,8 @@ def evaluate(
         max_com_vel_x=float(np.max(np.abs(com_velocity[:, 0]))) if n else 0.0,
         max_torque_ratio=float(np.max(torque_ratio)) if n else 0.0,
         max_foot_tilt_deg=float(np.max(foot_tilt_deg)) if n else 0.0,
+        max_base_tilt_deg=float(tilt[peak]) if n else 0.0,
+        max_base_tilt_time=float(t[peak]) if n else None,
         final_com=[float(x) for x in com[-1]],
         standing_com_height=float(standing_com_height),
         qp_failures=int(qp_failures),

@@ -4,7 +4,7 @@ Columns of ``trials.parquet``: ``trial`` (index), ``cell`` (grid cell index), ``
 every override the trial ran with under its dotted key (the sweep's ``--set``, the cell's grid values, the
 profile's draws), ``status`` (success, failure, refused), ``success``, ``category`` (`upright.metrics.CATEGORIES`),
 ``failure_reason`` (for a refused trial: the refusal), ``touched``, the events (s), ``detach_cause``,
-``peak_com_wrench_x`` (N), ``max_com_vel_x`` (m/s), ``max_torque_ratio``, ``max_foot_tilt_deg``,
+``peak_com_wrench_x`` (N), ``max_com_vel_x`` (m/s), ``max_torque_ratio``, ``max_foot_tilt_deg``, ``max_base_tilt_deg``,
 ``qp_failures``, ``host_success`` (HoST's rule, `upright.metrics.host_rule`), ``final_com_x/y/z`` (m), ``sim_time``,
 ``wall_time`` (s), and ``command``: the
 ``upright run`` that re-runs the trial alone.
