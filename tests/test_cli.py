@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ import mujoco
 import pytest
 
 from cli_helpers import one_line_error, upright
+from upright.model import RobotModel
 
 
 def test_export_mjcf_opens_in_mujoco(tmp_path: Path) -> None:
@@ -227,3 +229,48 @@ def test_capture_from_a_run_bounds_the_state_it_reached(tmp_path: Path) -> None:
     one_line_error(upright("capture", "talos", "--from", str(run), "--at", "settled"), "the run has no settled event")
     one_line_error(upright("capture", "talos", "--from", str(run), "--at", "2"), "the run covers 0.000 to 0.300 s")
     one_line_error(upright("capture", "talos", "--from", str(tmp_path)), "no log.npz")
+
+
+def test_capture_whole_body_from_a_run_bounds_the_state_it_reached(tmp_path: Path, talos: RobotModel) -> None:
+    """`upright capture talos --whole-body --from RUN --at T`: the motions' coordinates of the run's true state
+    (`upright.linear_body.state_coordinates`), the angular momentum they carry beside the run's, and the least
+    base tilt from there: none needed at rest, and from standing moving as a 25 N s shove on the torso leaves it,
+    what `least_base_tilt` gives for that state."""
+    import numpy as np
+    import pinocchio as pin
+
+    from upright.linear_body import least_base_tilt, linear_body, shove_rate, state_coordinates
+
+    body = linear_body(talos, 0.01)
+    q0, rate = talos.standing_configuration(), shove_rate(body, talos, 25.0)
+    v = body.velocity @ rate
+    data = talos.model.createData()
+    pin.computeCentroidalMomentum(talos.model, data, q0, v)
+    n = 3
+    path = tmp_path / "run"
+    path.mkdir()
+    zeros3 = np.zeros((n, 3))
+    cam = zeros3.copy()
+    cam[2, 1] = data.hg.angular[1]
+    np.savez(path / "log.npz", t=np.array([0.0, 0.1, 0.2]), q=np.tile(q0, (n, 1)),
+             v=np.vstack([np.zeros((2, talos.nv)), v]), phase=np.zeros(n), com=zeros3, com_velocity=zeros3, cam=cam,
+             **{k: zeros3 for k in ("dcm", "vrp", "com_ref", "dcm_ref", "vrp_ref")})  # fmt: skip
+    metrics = {"complete": True, "scenario": {"robot": {"name": "talos"}}, "events": {"switch": 0.2}}
+    (path / "metrics.json").write_text(json.dumps(metrics))
+    at_rest = upright("capture", "talos", "--whole-body", "--from", str(path), "--at", "0.1")
+    assert at_rest.returncode == 0, at_rest.stderr
+    assert "from the run at 0.100 s: com_x +0.006 m (+0.00)" in at_rest.stdout  # standing's CoM, 6 mm ahead
+    assert (
+        at_rest.stdout.splitlines()[-1]
+        == "least base tilt that recovers it without a step (upright.linear_body): 0.0 deg"
+    )
+    shoved = upright("capture", "talos", "--whole-body", "--from", str(path), "--at", "switch")
+    assert shoved.returncode == 0, shoved.stderr
+    lines = shoved.stdout.splitlines()
+    assert "at 0.200 s (switch)" in lines[1] and "note:" not in shoved.stdout
+    carried, runs = (float(w) for w in lines[2].replace(",", "").split() if w[0] in "+-")
+    assert carried == pytest.approx(runs, abs=0.01) and carried > 5.0
+    phi, start = state_coordinates(body, talos, q0, v)
+    expected = math.degrees(least_base_tilt(body, start, start_phi=phi).peak_angle)
+    assert float(lines[-1].split()[-2]) == pytest.approx(expected, abs=0.05) and expected > 5.0
+    one_line_error(upright("capture", "talos", "--whole-body", "--from", str(path), "--impulses", "30"), "--impulses")

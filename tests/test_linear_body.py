@@ -11,7 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from upright.capture import PEAK_SLACK, CaptureError, push_point
-from upright.linear_body import LinearBody, least_base_tilt, linear_body, shove_rate
+from upright.linear_body import BodyRecovery, LinearBody, least_base_tilt, linear_body, shove_rate, state_coordinates
 from upright.model import RobotModel
 from upright.physics import GRAVITY
 
@@ -117,13 +117,10 @@ def test_the_standing_torques_hold_talos_and_the_shove_s_momentum_is_the_impulse
     assert np.abs(soles @ body.velocity).max() < 1e-9  # the motions hold the soles
 
 
-def test_the_recovery_meets_every_row_of_the_program(talos: RobotModel, body: LinearBody) -> None:
-    """The recovery from a 25 N s shove forward on the torso: its steps integrate its accelerations, its
-    dynamics hold, every torque and joint angle lies within its bound, its CoP within the usable range and its
-    force within the friction cone, the CoM's height is held, it ends at rest upright, and its peak base
-    pitch (sampled at the steps and half-way) is the one reported."""
-    dt = 0.01
-    rec = least_base_tilt(body, shove_rate(body, talos, 25.0), dt=dt)
+def _assert_meets_every_row(body: LinearBody, rec: BodyRecovery, dt: float) -> None:
+    """Its steps integrate its accelerations, its dynamics hold, every torque and joint angle lies within its
+    bound, its CoP within the usable range and its force within the friction cone, the CoM's height is held,
+    it ends at rest upright, and its peak base pitch (sampled at the steps and half-way) is the one reported."""
     assert rec.feasible and 0.0 < rec.peak_angle < math.radians(45.0)
     phi, rate, acc, tau = rec.phi, rec.rate, rec.acceleration, rec.torque
     np.testing.assert_allclose(phi[1:], phi[:-1] + dt * rate[:-1] + dt**2 / 2 * acc[:-1], atol=1e-9)
@@ -145,6 +142,56 @@ def test_the_recovery_meets_every_row_of_the_program(talos: RobotModel, body: Li
     half = phi[:-1, base] + dt / 2 * rate[:-1, base] + dt**2 / 8 * acc[:-1, base]
     sampled = max(np.abs(phi[:, base]).max(), np.abs(half).max())
     assert rec.peak_angle - 1e-6 <= sampled <= rec.peak_angle + PEAK_SLACK + 1e-6  # HiGHS's tolerances
+
+
+def test_the_recovery_meets_every_row_of_the_program(talos: RobotModel, body: LinearBody) -> None:
+    """The recovery from a 25 N s shove forward on the torso, from standing."""
+    dt = 0.01
+    rec = least_base_tilt(body, shove_rate(body, talos, 25.0), dt=dt)
+    _assert_meets_every_row(body, rec, dt)
+    assert np.abs(rec.phi[0]).max() == 0.0
+
+
+def test_a_recovery_from_a_state_starts_there_and_meets_every_row(talos: RobotModel, body: LinearBody) -> None:
+    """From a state off standing (the CoM 1 cm ahead, the base pitched 2 deg forward, the waist 1 deg back)
+    and a 20 N s shove's rates: the recovery starts at that state (the CoM's height held) and keeps every
+    row; it needs more tilt than from standing, and from standing's zeros it is the shove's own."""
+    dt = 0.01
+    rate = shove_rate(body, talos, 20.0)
+    start = np.zeros(len(body.motions))
+    start[body.index("com_x")], start[body.index("base")], start[body.index("waist")] = 0.01, 0.035, -0.0175
+    start[body.index("com_z")] = 0.02  # held at standing's whatever it reads
+    rec = least_base_tilt(body, rate, start_phi=start, dt=dt)
+    _assert_meets_every_row(body, rec, dt)
+    cz = body.index("com_z")
+    keep = np.arange(len(body.motions)) != cz
+    np.testing.assert_allclose(rec.phi[0, keep], start[keep], atol=1e-9)
+    np.testing.assert_allclose(rec.rate[0, keep], rate[keep], atol=1e-9)
+    standing = least_base_tilt(body, rate, dt=dt)
+    assert rec.peak_angle > standing.peak_angle + math.radians(1.0)
+    same = least_base_tilt(body, rate, start_phi=np.zeros(len(body.motions)), dt=dt)
+    assert same.peak_angle == pytest.approx(standing.peak_angle, abs=1e-9)
+
+
+def test_a_state_s_coordinates_are_the_motions_own(talos: RobotModel, body: LinearBody) -> None:
+    """A state made along the motions, q = q_0 + V phi (`pin.integrate`) and v = V phi', reads back phi (the CoM
+    from the feet centre: standing's own offset added) to second order in phi, and phi' exactly up to that
+    order; the angular momentum the model gives it is Pinocchio's of the state."""
+    model, data = talos.model, talos.model.createData()
+    q0 = talos.standing_configuration()
+    offset = np.zeros(len(body.motions))
+    offset[body.index("com_x")] = state_coordinates(body, talos, q0, np.zeros(model.nv))[0][body.index("com_x")]
+    phi = np.array([0.01, 0.005, -0.05, 0.03, -0.04])
+    rate = np.array([-0.3, 0.02, -1.3, 0.5, 0.4])
+    errors = []
+    for scale in (1.0, 0.5):
+        q = pin.integrate(model, q0, body.velocity @ (scale * phi))
+        read, read_rate = state_coordinates(body, talos, q, body.velocity @ rate)
+        errors.append(np.abs(read - offset - scale * phi).max())
+        np.testing.assert_allclose(read_rate, rate, atol=0.05 * scale)
+    assert errors[0] < 2e-3 and errors[1] < 0.35 * errors[0]  # second order: a quarter at half the step
+    pin.computeCentroidalMomentum(model, data, q0, body.velocity @ rate)
+    assert float(body.momentum @ rate) == pytest.approx(float(data.hg.angular[1]), rel=1e-9)
 
 
 def test_a_harder_shove_needs_more_tilt_and_a_bad_start_is_refused(talos: RobotModel, body: LinearBody) -> None:

@@ -34,10 +34,15 @@ from upright.scenarios.config import MIN_DURATION
 from upright.sim.scene import SCENE_KINDS
 
 if typing.TYPE_CHECKING:
+    import numpy as np
+
     from upright.capture import Flywheel
+    from upright.linear_body import LinearBody
+    from upright.model import RobotModel
 
 EXIT_USAGE = 2
 DEFAULT_IMPULSES = "10,15,20,25,30,35,40"  # N s, the shoves `upright capture` tries
+FAR_FROM_STANDING = (0.2, 0.05)  # rad, m: a run's state this far from standing makes the whole-body bound rough
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command whose reader went away
 
@@ -100,7 +105,8 @@ def _parser() -> argparse.ArgumentParser:
         "--whole-body",
         action="store_true",
         help="the whole body's sagittal dynamics linearized at standing, every joint's torque bounded "
-        "(upright.linear_body), instead of the flywheels; shoves on the torso and on the pelvis",
+        "(upright.linear_body), instead of the flywheels; shoves on the torso and on the pelvis, or with --from "
+        "a run's state",
     )
     capture.add_argument(
         "--velocity-limits",
@@ -435,7 +441,6 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
     from upright.robots import get_robot_spec
 
     others = {
-        "--from": args.from_run is not None,
         "--lever": args.lever is not None,
         "--dcm-margin": args.dcm_margin != 0.0,
         "--rigid-arms": args.rigid_arms,
@@ -443,6 +448,7 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
     }
     if any(others.values()):
         raise CaptureError(f"--whole-body takes no {', '.join(k for k, v in others.items() if v)}")
+    tick = _run_tick(args) if args.from_run is not None else None
     robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
     body = linear_body(robot, args.cop_margin)
     lo, hi = body.cop_range
@@ -451,6 +457,8 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
         f"the motions {', '.join(body.motions)} (the CoM's height held) driven by {len(body.joints)} joints "
         f"({', '.join(body.joints)}) at 75 % of their effort"
     )
+    if tick is not None:
+        return _whole_body_from_run(robot, body, *tick)
     print("least base tilt (deg) that recovers the shove without a step; '-': none within 90 deg (upright.linear_body)")
     print("  impulse    on the torso              on the pelvis")
     print("  (N s)      forward   backward        forward   backward")
@@ -465,11 +473,51 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
     return 0
 
 
+def _whole_body_from_run(
+    robot: RobotModel, body: LinearBody, label: str, t: float, log: dict[str, np.ndarray], k: int
+) -> int:
+    """Print `upright.linear_body`'s least base tilt from the state a recorded run reached at its tick ``k``
+    (`_run_tick`): its motions' coordinates (`state_coordinates`) and the angular momentum they carry against
+    the run's."""
+    from upright.linear_body import least_base_tilt, state_coordinates
+
+    phi, rate = state_coordinates(body, robot, log["q"][k], log["v"][k])
+    shown = ", ".join(
+        f"{name} {value:+.3f} {'m' if name.startswith('com') else 'rad'} ({speed:+.2f})"
+        for name, value, speed in zip(body.motions, phi, rate, strict=True)
+    )
+    print(f"from the run at {t:.3f} s{label}: {shown} (their rates in brackets; per s)")
+    print(
+        f"  the angular momentum about y they carry {float(body.momentum @ rate):+.2f} N m s, the run's "
+        f"{float(log['cam'][k, 1]):+.2f} (the rest is outside the model); the CoM's height held"
+    )
+    far = [
+        name
+        for name, value in zip(body.motions, phi, strict=True)
+        if abs(value) > (FAR_FROM_STANDING[1] if name.startswith("com") else FAR_FROM_STANDING[0])
+    ]
+    if far:
+        print(
+            f"  note: {', '.join(far)} beyond {math.degrees(FAR_FROM_STANDING[0]):.0f} deg or "
+            f"{FAR_FROM_STANDING[1] * 100:.0f} cm from standing, where the model is linearized: a rough figure"
+        )
+    rec = least_base_tilt(body, rate, start_phi=phi)
+    bound = f"{math.degrees(rec.peak_angle):.1f} deg" if rec.feasible else "none within 90 deg"
+    print(f"least base tilt that recovers it without a step (upright.linear_body): {bound}")
+    return 0
+
+
 def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, float]:
-    """``(label, t, x, xdot, L_y)`` of the run ``args.from_run`` at ``args.at``: the simulator's true CoM along x,
-    its velocity and the centroidal angular momentum about y at the first logged tick at or after that time
-    (label: the event's name in brackets, or empty); a `CaptureError` where the run is not ``args.name``'s, or
-    the time is not in it."""
+    """``(label, t, x, xdot, L_y)`` of the run ``args.from_run`` at ``args.at`` (`_run_tick`): the simulator's
+    true CoM along x, its velocity and the centroidal angular momentum about y."""
+    label, t, log, k = _run_tick(args)
+    return label, t, float(log["com"][k, 0]), float(log["com_velocity"][k, 0]), float(log["cam"][k, 1])
+
+
+def _run_tick(args: argparse.Namespace) -> tuple[str, float, dict[str, np.ndarray], int]:
+    """``(label, t, log, k)``: the log of the run ``args.from_run`` and its first tick ``k`` at or after
+    ``args.at`` (a time or an event; label: the event's name in brackets, or empty); a `CaptureError` where the
+    run is not ``args.name``'s, or the time is not in it."""
     import numpy as np
 
     from upright.capture import CaptureError
@@ -499,8 +547,7 @@ def _capture_run(args: argparse.Namespace) -> tuple[str, float, float, float, fl
     if not t[0] <= when <= t[-1]:
         raise CaptureError(f"--at {at}: the run covers {t[0]:.3f} to {t[-1]:.3f} s")
     k = int(np.searchsorted(t, when - 1e-9))
-    log = run.log
-    return label, float(t[k]), float(log["com"][k, 0]), float(log["com_velocity"][k, 0]), float(log["cam"][k, 1])
+    return label, float(t[k]), run.log, k
 
 
 def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: float, cam: float, **margin: float) -> int:

@@ -174,6 +174,40 @@ def shove_rate(body: LinearBody, robot: RobotModel, impulse: float, link: str | 
     return np.linalg.solve(body.mass_matrix, body.velocity.T @ at_point.T @ np.array([impulse, 0.0, 0.0]))
 
 
+def state_coordinates(
+    body: LinearBody, robot: RobotModel, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(phi, phi')`` (r each) of a state ``(q, v)`` of ``robot`` on its soles (a recorded run's), read off
+    what each motion moves: ``com_x`` the CoM's x from the feet centre (m), ``com_z`` its height's change
+    from standing, ``base`` the base's pitch about world y from standing's (rad), and each joint flywheel the
+    mean of its joints' signed angles from standing (rad), their rates alike (the CoM's velocity, the base's
+    angular velocity in the world, the joint rates). These are the motions' own coordinates: in V each moves
+    only its own reading (tests/test_linear_body.py). The rest of the state (the other joints, the legs'
+    posture, lateral motion) is left out, as the model leaves it out; ``body.momentum @ phi'`` against the
+    state's centroidal angular momentum shows how much that is."""
+    model, data = robot.model, robot.model.createData()
+    q0 = robot.standing_configuration()
+    wheels = {m.name: m.joints for m in sagittal_motions(robot, q0).joints}
+
+    def pitch(rotation: np.ndarray) -> float:
+        return float(pin.log3(rotation @ pin.Quaternion(q0[6], q0[3], q0[4], q0[5]).matrix().T)[1])
+
+    pin.forwardKinematics(model, data, q, v)
+    pin.updateFramePlacements(model, data)
+    com, com_rate = pin.centerOfMass(model, data, q, v), data.vcom[0]
+    centre = np.mean([data.oMf[model.getFrameId(s.name)].translation for s in robot.spec.soles], axis=0)
+    rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).matrix()
+    phi, rate = np.zeros(len(body.motions)), np.zeros(len(body.motions))
+    phi[:3] = com[0] - centre[0], com[2] - centre[2] - body.height, pitch(rotation)
+    rate[:3] = com_rate[0], com_rate[2], (rotation @ v[3:6])[1]
+    for i, name in enumerate(body.motions[3:], start=3):
+        joints = wheels[name]
+        iq = [model.joints[_joint_of(model, idx)].idx_q for idx, _ in joints]
+        phi[i] = float(np.mean([sign * (q[k] - q0[k]) for k, (_, sign) in zip(iq, joints, strict=True)]))
+        rate[i] = float(np.mean([sign * v[idx] for idx, sign in joints]))
+    return phi, rate
+
+
 @dataclass(frozen=True)
 class BodyRecovery:
     """The least-tilt recovery of `least_base_tilt` (per step, SI units), or ``feasible`` False: ``phi`` and
@@ -192,15 +226,19 @@ def least_base_tilt(
     body: LinearBody,
     start_rate: np.ndarray,
     *,
+    start_phi: np.ndarray | None = None,
     horizon: float = CAPTURE_HORIZON,
     dt: float = 0.01,
     max_angle: float = MAX_TRUNK_ANGLE,
 ) -> BodyRecovery:
-    """The recovery of the module docstring from standing with the motions' rates ``start_rate`` (r) that keeps
-    the base's largest ``|pitch|`` least; none (``feasible`` False) beyond ``max_angle`` (rad)."""
+    """The recovery of the module docstring with the motions' rates ``start_rate`` (r) that keeps the base's
+    largest ``|pitch|`` least; none (``feasible`` False) beyond ``max_angle`` (rad). It starts from standing,
+    or from the motions' coordinates ``start_phi`` (r; `state_coordinates`), the CoM's height and its rate
+    held at standing's either way."""
     r, nj = len(body.motions), len(body.joints)
-    if start_rate.shape != (r,) or horizon < 10 * dt or dt <= 0.0:
-        raise CaptureError(f"start_rate must have {r} entries; horizon and dt > 0 with at least 10 steps")
+    phi0 = np.zeros(r) if start_phi is None else np.asarray(start_phi, float)
+    if start_rate.shape != (r,) or phi0.shape != (r,) or horizon < 10 * dt or dt <= 0.0:
+        raise CaptureError(f"start_rate and start_phi must have {r} entries; horizon and dt > 0, at least 10 steps")
     n = int(round(horizon / dt))
     k, kn = np.arange(n), np.arange(n + 1)
     sizes = {f"{b}_{mo}": n + 1 for b in ("phi", "rate", "acc") for mo in body.motions}
@@ -242,7 +280,8 @@ def least_base_tilt(
     for b in ("phi", "rate", "acc"):
         bounds[lp.block[f"{b}_com_z"]] = 0.0, 0.0  # the CoM's height held (its row still binds the torques)
     for i, mo in enumerate(body.motions):
-        bounds[lp.at(f"phi_{mo}", 0)] = 0.0, 0.0
+        if mo != "com_z":
+            bounds[lp.at(f"phi_{mo}", 0)] = phi0[i], phi0[i]
         if mo != "com_z":
             bounds[lp.at(f"rate_{mo}", 0)] = start_rate[i], start_rate[i]
         bounds[lp.at(f"rate_{mo}", n)] = 0.0, 0.0  # at rest, held, at the horizon
