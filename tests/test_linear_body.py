@@ -173,6 +173,24 @@ def test_a_recovery_from_a_state_starts_there_and_meets_every_row(talos: RobotMo
     assert same.peak_angle == pytest.approx(standing.peak_angle, abs=1e-9)
 
 
+def test_with_velocity_limits_every_joint_s_rate_stays_within_its_limit(talos: RobotModel, body: LinearBody) -> None:
+    """The 25 N s forward shove's recovery without velocity limits turns some joint past its URDF limit; with
+    them (`linear_body(velocity_limits=True)`) every joint stays within its limit, every other row still holds,
+    and it needs at least the tilt without."""
+    dt = 0.01
+    limited_body = linear_body(talos, 0.01, velocity_limits=True)
+    urdf = np.asarray(talos.model.velocityLimit[6:], float)[[talos.joint_names.index(j) for j in body.joints]]
+    np.testing.assert_allclose(limited_body.velocity_limit, urdf)
+    assert np.all(np.isinf(body.velocity_limit))
+    rate = shove_rate(body, talos, 25.0)
+    free = least_base_tilt(body, rate, dt=dt)
+    assert (np.abs(free.rate @ body.actuation) / urdf).max() > 1.0
+    limited = least_base_tilt(limited_body, rate, dt=dt)
+    _assert_meets_every_row(limited_body, limited, dt)
+    assert np.all(np.abs(limited.rate @ limited_body.actuation) <= urdf + 1e-6)
+    assert limited.peak_angle >= free.peak_angle - 1e-6
+
+
 def test_a_state_s_coordinates_are_the_motions_own(talos: RobotModel, body: LinearBody) -> None:
     """A state made along the motions, q = q_0 + V phi (`pin.integrate`) and v = V phi', reads back phi (the CoM
     from the feet centre: standing's own offset added) to second order in phi, and phi' exactly up to that

@@ -444,18 +444,22 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
         "--lever": args.lever is not None,
         "--dcm-margin": args.dcm_margin != 0.0,
         "--rigid-arms": args.rigid_arms,
-        "--velocity-limits": args.velocity_limits,
     }
     if any(others.values()):
         raise CaptureError(f"--whole-body takes no {', '.join(k for k, v in others.items() if v)}")
     tick = _run_tick(args) if args.from_run is not None else None
     robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
-    body = linear_body(robot, args.cop_margin)
+    body = linear_body(robot, args.cop_margin, velocity_limits=args.velocity_limits)
     lo, hi = body.cop_range
     print(
         f"{args.name}: {body.mass:.1f} kg, CoM {body.height:.3f} m above the soles, CoP {lo:+.3f} to {hi:+.3f} m; "
         f"the motions {', '.join(body.motions)} (the CoM's height held) driven by {len(body.joints)} joints "
         f"({', '.join(body.joints)}) at 75 % of their effort"
+        + (
+            f" and within their URDF velocity limits ({', '.join(f'{w:.1f}' for w in body.velocity_limit)} rad/s)"
+            if args.velocity_limits
+            else ""
+        )
     )
     if tick is not None:
         return _whole_body_from_run(robot, body, *tick)

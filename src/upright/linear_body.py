@@ -30,7 +30,8 @@ effort within `upright.capture.PEAK_SLACK` of that peak.
 What it leaves out, each a way a real controller could do better or worse: the motions outside V (the CoM's
 height, asymmetric and lateral ones; the other joints held at their standing angles), the nonlinear terms
 (tests/test_linear_body.py: within 1.5 % of Pinocchio's dynamics with the soles held for small motions, the
-error of second order), the joints' velocity limits and the shove's duration.
+error of second order), the joints' velocity limits (unless ``velocity_limits``: `upright capture --whole-body
+--velocity-limits`) and the shove's duration.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ class LinearBody:
         stiffness: K (r x r).
         joints: the joints moving in V, by URDF name; ``actuation`` B (r x len(joints)), ``standing_torque``
             tau_0 of each, ``torque_limit`` its bound, ``angle_room`` (len(joints) x 2) its position limits about
-            its standing angle.
+            its standing angle, ``velocity_limit`` its rate's bound (rad/s; inf: none).
         momentum: A, the centroidal angular momentum about y per unit rate of each motion (N m s).
         mass, height: the robot's (kg) and its CoM above the soles (m).
         cop_range: the usable CoP range along x about the feet centre (m), over which the CoM stands (as
@@ -87,6 +88,7 @@ class LinearBody:
     standing_torque: np.ndarray
     torque_limit: np.ndarray
     angle_room: np.ndarray
+    velocity_limit: np.ndarray
     momentum: np.ndarray
     mass: float
     height: float
@@ -98,10 +100,17 @@ class LinearBody:
 
 
 def linear_body(
-    robot: RobotModel, cop_margin: float, torque_limit_fraction: float = 0.75, friction: float = 1.0
+    robot: RobotModel,
+    cop_margin: float,
+    torque_limit_fraction: float = 0.75,
+    friction: float = 1.0,
+    *,
+    velocity_limits: bool = False,
 ) -> LinearBody:
     """`LinearBody` of ``robot`` at `RobotModel.standing_configuration`, the soles' CoP range shrunk by
-    ``cop_margin`` (m), each joint's torque bounded by ``torque_limit_fraction`` of its URDF effort."""
+    ``cop_margin`` (m), each joint's torque bounded by ``torque_limit_fraction`` of its URDF effort and, with
+    ``velocity_limits``, its rate by its URDF velocity limit (a real motor's; the simulator does not enforce
+    them)."""
     model, data = robot.model, robot.model.createData()
     q0 = robot.standing_configuration()
 
@@ -138,6 +147,10 @@ def linear_body(
     moving = moving_joints(v[6:])
     iq = [model.joints[_joint_of(model, 6 + int(i))].idx_q for i in moving]
     room = np.column_stack([model.lowerPositionLimit[iq] - q0[iq], model.upperPositionLimit[iq] - q0[iq]])
+    rate_limit = np.full(len(moving), np.inf)
+    if velocity_limits:
+        urdf = np.asarray(model.velocityLimit[6:][moving], float)
+        rate_limit = np.where(np.isfinite(urdf) & (urdf > 0.0), urdf, np.inf)
     pin.ccrba(model, data, q0, np.zeros(nv))
     height, cop_range = standing_support(robot, q0, cop_margin)
     return LinearBody(
@@ -150,6 +163,7 @@ def linear_body(
         standing_torque=tau0[moving],
         torque_limit=torque_limit_fraction * np.asarray(model.effortLimit[6:][moving], float),
         angle_room=room,
+        velocity_limit=rate_limit,
         momentum=data.Ag[4] @ v,
         mass=robot.mass,
         height=height,
@@ -266,6 +280,11 @@ def least_base_tilt(
         angle = [(f"phi_{mo}", kn, float(body.actuation[i, j])) for i, mo in enumerate(body.motions)]
         lp.at_most(angle, float(body.angle_room[j, 1]))
         lp.at_most([(name, i, -c) for name, i, c in angle], -float(body.angle_room[j, 0]))
+    # |joint rate| <= its limit: the rates are linear over a step, so their bounds at the steps hold between.
+    for j in [int(i) for i in np.flatnonzero(np.isfinite(body.velocity_limit))]:
+        joint_rate = [(f"rate_{mo}", kn, float(body.actuation[i, j])) for i, mo in enumerate(body.motions)]
+        lp.at_most(joint_rate, float(body.velocity_limit[j]))
+        lp.at_most([(name, i, -c) for name, i, c in joint_rate], float(body.velocity_limit[j]))
     lp.at_most([("phi_base", kn, 1.0), ("peak", 0, -1.0)])  # |pitch| <= peak at each step and half-way
     lp.at_most([("phi_base", kn, -1.0), ("peak", 0, -1.0)])
     half = [("phi_base", k, 1.0), ("rate_base", k, dt / 2.0), ("acc_base", k, dt * dt / 8.0)]
