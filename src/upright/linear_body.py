@@ -206,9 +206,8 @@ def state_coordinates(
     def pitch(rotation: np.ndarray) -> float:
         return float(pin.log3(rotation @ pin.Quaternion(q0[6], q0[3], q0[4], q0[5]).matrix().T)[1])
 
-    pin.forwardKinematics(model, data, q, v)
+    com, com_rate = pin.centerOfMass(model, data, q, v), data.vcom[0]  # after its kinematics pass: the frames
     pin.updateFramePlacements(model, data)
-    com, com_rate = pin.centerOfMass(model, data, q, v), data.vcom[0]
     centre = np.mean([data.oMf[model.getFrameId(s.name)].translation for s in robot.spec.soles], axis=0)
     rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).matrix()
     phi, rate = np.zeros(len(body.motions)), np.zeros(len(body.motions))
@@ -301,7 +300,6 @@ def least_base_tilt(
     for i, mo in enumerate(body.motions):
         if mo != "com_z":
             bounds[lp.at(f"phi_{mo}", 0)] = phi0[i], phi0[i]
-        if mo != "com_z":
             bounds[lp.at(f"rate_{mo}", 0)] = start_rate[i], start_rate[i]
         bounds[lp.at(f"rate_{mo}", n)] = 0.0, 0.0  # at rest, held, at the horizon
         bounds[lp.at(f"acc_{mo}", n)] = 0.0, 0.0

@@ -179,6 +179,7 @@ def evaluate(
     n = len(t)
     finite = np.isfinite(q).all(axis=1) & np.isfinite(com).all(axis=1)
     tilt = tilt_degrees(np.nan_to_num(q))
+    peak = int(np.argmax(tilt)) if n else 0
     touching = [set(row.split(",")) - {""} for row in contact_bodies]
     only_feet = np.array([bodies <= feet for bodies in touching])
 
@@ -209,7 +210,6 @@ def evaluate(
                 if kind == "body_touched":
                     touched = sorted(touching[k] - allowed_bodies(k))
                     reason += f" ({', '.join(touched)})"
-    peak = int(np.argmax(tilt)) if n else 0
     if category == "fell" and fall_at is not None:
         category = fall_direction(com[fall_at, :2] - support.centre)
     fall = fall_at is not None
