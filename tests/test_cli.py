@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import pytest
 
 from cli_helpers import one_line_error, upright
@@ -183,18 +184,26 @@ def test_capture_whole_body_prints_the_linear_body_s_bound_on_the_torso_and_the_
     assert refused.returncode == 2 and refused.stderr.strip() == "upright: error: --whole-body takes no --rigid-arms"
 
 
-def _synthetic_run(path: Path, robot: str, t: list[float], x: list[float], xdot: list[float], cam: list[float]) -> Path:
-    """A run folder as `upright run` writes it, with only what `upright capture --from` and `load_run` read."""
-    import numpy as np
-
+def _synthetic_run(
+    path: Path,
+    robot: str,
+    t: list[float],
+    x: list[float],
+    xdot: list[float],
+    cam: list[float],
+    q: np.ndarray | None = None,
+    v: np.ndarray | None = None,
+) -> Path:
+    """A run folder as `upright run` writes it, with only what `upright capture --from` and `load_run` read
+    (and, given, the true configurations ``q`` and velocities ``v`` per tick that `--whole-body` reads)."""
     path.mkdir()
     n = len(t)
     zeros3 = np.zeros((n, 3))
     com, vel, l_c = zeros3.copy(), zeros3.copy(), zeros3.copy()
     com[:, 0], com[:, 2], vel[:, 0], l_c[:, 1] = x, 0.88, xdot, cam
-    arrays = {k: zeros3 for k in ("dcm", "vrp", "com_ref", "dcm_ref", "vrp_ref")}
-    np.savez(path / "log.npz", t=np.array(t), q=np.zeros((n, 7)), phase=np.zeros(n), com=com, com_velocity=vel,
-             cam=l_c, **arrays)  # fmt: skip
+    arrays = {k: zeros3 for k in ("dcm", "vrp", "com_ref", "dcm_ref", "vrp_ref")} | ({} if v is None else {"v": v})
+    np.savez(path / "log.npz", t=np.array(t), q=np.zeros((n, 7)) if q is None else q, phase=np.zeros(n), com=com,
+             com_velocity=vel, cam=l_c, **arrays)  # fmt: skip
     events = {"push_start": 0.1, "switch": t[2], "settled": None}
     metrics = {"complete": True, "scenario": {"robot": {"name": robot}}, "events": events}
     (path / "metrics.json").write_text(json.dumps(metrics))
@@ -236,7 +245,6 @@ def test_capture_whole_body_from_a_run_bounds_the_state_it_reached(tmp_path: Pat
     (`upright.linear_body.state_coordinates`), the angular momentum they carry beside the run's, and the least
     base tilt from there: none needed at rest, and from standing moving as a 25 N s shove on the torso leaves it,
     what `least_base_tilt` gives for that state."""
-    import numpy as np
     import pinocchio as pin
 
     from upright.linear_body import least_base_tilt, linear_body, shove_rate, state_coordinates
@@ -246,17 +254,10 @@ def test_capture_whole_body_from_a_run_bounds_the_state_it_reached(tmp_path: Pat
     v = body.velocity @ rate
     data = talos.model.createData()
     pin.computeCentroidalMomentum(talos.model, data, q0, v)
-    n = 3
-    path = tmp_path / "run"
-    path.mkdir()
-    zeros3 = np.zeros((n, 3))
-    cam = zeros3.copy()
-    cam[2, 1] = data.hg.angular[1]
-    np.savez(path / "log.npz", t=np.array([0.0, 0.1, 0.2]), q=np.tile(q0, (n, 1)),
-             v=np.vstack([np.zeros((2, talos.nv)), v]), phase=np.zeros(n), com=zeros3, com_velocity=zeros3, cam=cam,
-             **{k: zeros3 for k in ("dcm", "vrp", "com_ref", "dcm_ref", "vrp_ref")})  # fmt: skip
-    metrics = {"complete": True, "scenario": {"robot": {"name": "talos"}}, "events": {"switch": 0.2}}
-    (path / "metrics.json").write_text(json.dumps(metrics))
+    path = _synthetic_run(
+        tmp_path / "run", "talos", [0.0, 0.1, 0.2], [0.0] * 3, [0.0] * 3, [0.0, 0.0, float(data.hg.angular[1])],
+        q=np.tile(q0, (3, 1)), v=np.vstack([np.zeros((2, talos.nv)), v]),
+    )  # fmt: skip
     at_rest = upright("capture", "talos", "--whole-body", "--from", str(path), "--at", "0.1")
     assert at_rest.returncode == 0, at_rest.stderr
     assert "from the run at 0.100 s: com_x +0.006 m (+0.00)" in at_rest.stdout  # standing's CoM, 6 mm ahead
