@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import one_line_error, upright
+from upright.cli import NONLINEAR_HEADING
 from upright.model import RobotModel
 
 
@@ -182,6 +183,26 @@ def test_capture_whole_body_prints_the_linear_body_s_bound_on_the_torso_and_the_
     assert float(row[0]) == 20.0 and all(float(x) < 1.0 for x in row[1:])  # a light shove: hardly any tilt
     refused = upright("capture", "talos", "--whole-body", "--rigid-arms")
     assert refused.returncode == 2 and refused.stderr.strip() == "upright: error: --whole-body takes no --rigid-arms"
+
+
+def test_capture_whole_body_nonlinear_says_whether_each_recovery_holds() -> None:
+    """`upright capture talos --whole-body --nonlinear`: below the table, one line per recovery played through
+    the nonlinear dynamics (upright.recovery_check); without --whole-body a one-line error."""
+    result = upright("capture", "talos", "--whole-body", "--nonlinear", "--impulses", "10")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    checked = lines[lines.index(NONLINEAR_HEADING) + 1 :]
+    assert [line.split(":")[0] for line in checked] == [
+        f"  10 N s on the {body} {way} ({angle} deg)"
+        for body, angle in (("torso", "0.1"), ("pelvis", "0.0"))
+        for way in ("forward", "backward")
+    ]
+    assert all(": holds: the CoP " in line and "(the soles -0.113 to +0.100)" in line for line in checked)
+    refused = upright("capture", "talos", "--nonlinear")
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == (
+        "upright: error: --nonlinear plays the whole-body recovery through the nonlinear dynamics: add --whole-body"
+    )
 
 
 def _synthetic_run(

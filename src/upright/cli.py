@@ -37,7 +37,7 @@ if typing.TYPE_CHECKING:
     import numpy as np
 
     from upright.capture import Flywheel
-    from upright.linear_body import LinearBody
+    from upright.linear_body import BodyRecovery, LinearBody
     from upright.model import RobotModel
 
 EXIT_USAGE = 2
@@ -112,6 +112,12 @@ def _parser() -> argparse.ArgumentParser:
         "--velocity-limits",
         action="store_true",
         help="hold every joint within its URDF velocity limit (a real motor's; the simulator does not enforce them)",
+    )
+    capture.add_argument(
+        "--nonlinear",
+        action="store_true",
+        help="with --whole-body: play each recovery through the nonlinear dynamics with the soles held "
+        "(upright.recovery_check) and say whether it holds: its poses, CoP and torques",
     )
     capture.add_argument(
         "--from",
@@ -384,6 +390,8 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         raise CaptureError("--from bounds a run's state: it takes no --impulses or --lever")
     if args.from_run is None and args.at is not None:
         raise CaptureError("--at needs --from RUN_DIR")
+    if args.nonlinear and not args.whole_body:
+        raise CaptureError("--nonlinear plays the whole-body recovery through the nonlinear dynamics: add --whole-body")
     try:
         impulses = [float(x) for x in (args.impulses or DEFAULT_IMPULSES).split(",")]
     except ValueError:
@@ -462,23 +470,64 @@ def _capture_whole_body(args: argparse.Namespace, impulses: list[float]) -> int:
         )
     )
     if tick is not None:
-        return _whole_body_from_run(robot, body, *tick)
+        return _whole_body_from_run(robot, body, *tick, nonlinear=args.nonlinear)
     print("least base tilt (deg) that recovers the shove without a step; '-': none within 90 deg (upright.linear_body)")
     print("  impulse    on the torso              on the pelvis")
     print("  (N s)      forward   backward        forward   backward")
 
+    checks: list[str] = []
+
     def cell(impulse: float, link: str | None) -> str:
         rec = least_base_tilt(body, shove_rate(body, robot, impulse, link))
-        return f"{math.degrees(rec.peak_angle):7.1f}" if rec.feasible else "      -"
+        if not rec.feasible:
+            return "      -"
+        if args.nonlinear:
+            where = f"{'on the pelvis' if link else 'on the torso'} {'forward' if impulse > 0 else 'backward'}"
+            checks.append(f"  {abs(impulse):.0f} N s {where} ({math.degrees(rec.peak_angle):.1f} deg): ")
+            checks[-1] += _checked(body, robot, rec)
+        return f"{math.degrees(rec.peak_angle):7.1f}"
 
     for impulse in impulses:
         row = [cell(sign * impulse, link) for link in (None, robot.base_link) for sign in (1.0, -1.0)]
         print(f"  {impulse:6.1f}    {row[0]}   {row[1]}        {row[2]}   {row[3]}", flush=True)
+    if checks:
+        print(NONLINEAR_HEADING)
+        print("\n".join(checks))
     return 0
 
 
+NONLINEAR_HEADING = "each recovery played through the nonlinear dynamics, the soles held (upright.recovery_check):"
+
+
+def _checked(body: LinearBody, robot: RobotModel, recovery: BodyRecovery) -> str:
+    """One line: whether ``recovery`` holds in the nonlinear body (`upright.recovery_check.check_recovery`), and
+    its CoP, normal force and torques up to where it stops holding."""
+    from upright.recovery_check import check_recovery
+
+    check = check_recovery(body, robot, recovery)
+    lo, hi = check.sole_range
+    verdict = "holds: " if check.holds else "does not hold: "
+    if check.lost_at is not None:
+        verdict += f"{check.lost_because} at {check.lost_at:.3f} s"
+        if not len(check.t):
+            return verdict
+        verdict += "; until then "
+    return (
+        f"{verdict}the CoP {check.cop.min():+.3f} to {check.cop.max():+.3f} m (the soles {lo:+.3f} to {hi:+.3f}), "
+        f"the normal force {check.normal_force.min():.0f} to {check.normal_force.max():.0f} N, the largest "
+        f"|torque|/effort {check.torque_ratio.max():.2f} ({check.torque_joint})"
+    )
+
+
 def _whole_body_from_run(
-    robot: RobotModel, body: LinearBody, label: str, t: float, log: dict[str, np.ndarray], k: int
+    robot: RobotModel,
+    body: LinearBody,
+    label: str,
+    t: float,
+    log: dict[str, np.ndarray],
+    k: int,
+    *,
+    nonlinear: bool = False,
 ) -> int:
     """Print `upright.linear_body`'s least base tilt from the state a recorded run reached at its tick ``k``
     (`_run_tick`): its motions' coordinates (`state_coordinates`) and the angular momentum they carry against
@@ -508,6 +557,9 @@ def _whole_body_from_run(
     rec = least_base_tilt(body, rate, start_phi=phi)
     bound = f"{math.degrees(rec.peak_angle):.1f} deg" if rec.feasible else "none within 90 deg"
     print(f"least base tilt that recovers it without a step (upright.linear_body): {bound}")
+    if nonlinear and rec.feasible:
+        played = "played through the nonlinear dynamics, the soles held (upright.recovery_check), it"
+        print(f"{played} {_checked(body, robot, rec)}")
     return 0
 
 
