@@ -85,3 +85,12 @@ def test_the_30_n_s_backward_shove_s_recovery_leaves_the_legs_reach(talos: Robot
     assert not check.holds
     assert check.lost_at is not None and check.lost_at < 0.2 and "leg_" in check.lost_because
     assert check.cop_excursion > 0.1  # metres behind the heel
+
+
+def test_the_30_n_s_forward_shove_s_recovery_passes_the_legs_singularity(talos: RobotModel, body: LinearBody) -> None:
+    """Forward (58.4 deg by the linear model) the legs' solution jumps, the knees straightening, within 0.2 s:
+    the check stops there instead of differencing across the jump."""
+    rec = least_base_tilt(body, shove_rate(body, talos, 30.0))
+    check = check_recovery(body, talos, rec)
+    assert check.lost_at is not None and check.lost_at < 0.2 and "singularity" in check.lost_because
+    assert len(check.t) and check.t[-1] < check.lost_at

@@ -13,7 +13,14 @@ reads them. The poses' rates and accelerations are central differences `CHECK_ST
 ground wrench is the centroidal momentum's rate plus the weight (Pinocchio's
 `computeCentroidalMomentumTimeVariation`), its CoP along x about the feet centre on the soles' plane; the
 torques are Pinocchio's inverse dynamics less that wrench, split evenly between the two soles (the motion is
-left-right symmetric).
+left-right symmetric). A pose is lost where the legs cannot reach it, where a joint passes its range, or where
+the legs' solution jumps (a singularity: the knees straight).
+
+The program counts the CoM's place from the feet centre, over which the standing balance holds it, but is
+linearized at the spec's standing posture, whose CoM may lie off that centre (Talos 0.6 cm ahead, G1 1.2 cm
+and iCub 1.5 cm behind); the poses here put the CoM where the program counts it. So for G1 and iCub the two
+differ at first order in the shove, not only at second (a 2 N s shove on the pelvis: 7 mm of CoP on G1, 0.3 mm
+on Talos).
 
 A recovery *holds* when every pose is held with its joints in their ranges, the CoP stays on the soles (the
 program's CoP margin is the controller's slack, not physics), the normal force positive and every actuated
@@ -38,6 +45,7 @@ from upright.physics import GRAVITY
 
 POSE_TOLERANCE = 1e-9  # the pose's residual (m, rad) below which it is held
 POSE_ITERATIONS = 30
+POSE_JUMP = 0.05  # rad or m between consecutive poses (at most 2.5 ms apart) beyond which the legs' solution jumps
 CHECK_STEP = 0.001  # s between the poses whose differences give a checked instant's rates and accelerations
 # rad a joint may pass its limit: the program bounds the angles at its steps, and between them a joint turning at
 # several rad/s passes them by up to its acceleration times step^2 / 8 (5 mrad at 400 rad/s^2 and 10 ms)
@@ -170,10 +178,13 @@ def check_recovery(body: LinearBody, robot: RobotModel, recovery: BodyRecovery) 
         for t in recovery.t[k] + step * np.array([0.25, 0.5, 0.75]):
             trio = []
             for s in (t - h, t, t + h):
-                q, residual = poses.pose(_phi(recovery, s), q)
+                last = q
+                q, residual = poses.pose(_phi(recovery, s), last)
                 outside = np.flatnonzero((q[7:] < lower - ANGLE_SLACK) | (q[7:] > upper + ANGLE_SLACK))
                 if residual >= POSE_TOLERANCE:
                     lost_at, because = float(s), "the legs cannot hold the soles, the CoM and the base there"
+                elif rows and np.abs(pin.difference(model, last, q)).max() > POSE_JUMP:
+                    lost_at, because = float(s), "the legs pass a singularity there (the pose jumps)"
                 elif len(outside):
                     j = int(outside[0])
                     lost_at, because = float(s), f"{robot.joint_names[j]} beyond its range ({q[7 + j]:+.2f} rad)"
