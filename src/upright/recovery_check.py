@@ -58,15 +58,16 @@ class RecoveryCheck:
     that cannot be held.
 
     Attributes:
-        t: the instants (s) from the recovery's start, each with its rate and acceleration (the first and last
-            pose only lend their neighbours the differences).
+        t: the instants checked (s from the recovery's start): a quarter, a half and three quarters into each
+            of its steps.
         cop: the ground wrench's CoP along x from the feet centre (m).
         normal_force: its vertical force (N; the linear program's is m g throughout).
         torque_ratio: the largest |tau_j| / effort_j over the actuated joints; ``torque_joint`` the URDF name
             of the joint where it is largest over the whole recovery (empty with no instant checked).
         sole_range: the soles' x range about the feet centre (m), their edges.
         lost_at: the first instant (s) whose pose cannot be held, or None; ``lost_because`` why (empty where
-            none): the legs cannot reach it, or a joint is beyond its range.
+            none): the legs cannot reach it, their solution jumps (a singularity), or a joint is beyond its
+            range.
     """
 
     t: np.ndarray
