@@ -14,7 +14,7 @@ ground wrench is the centroidal momentum's rate plus the weight (Pinocchio's
 `computeCentroidalMomentumTimeVariation`), its CoP along x about the feet centre on the soles' plane; the
 torques are Pinocchio's inverse dynamics less that wrench, split evenly between the two soles (the motion is
 left-right symmetric). A pose is lost where the legs cannot reach it, where a joint passes its range, or where
-the legs' solution jumps (a singularity: the knees straight).
+the legs' solution jumps (a singularity, such as the knees straight).
 
 The program counts the CoM's place from the feet centre, over which the standing balance holds it, but is
 linearized at the spec's standing posture, whose CoM may lie off that centre (Talos 0.6 cm ahead, G1 1.2 cm
