@@ -47,6 +47,7 @@ from upright.capture import (
     MAX_TRUNK_ANGLE,
     PEAK_SLACK,
     CaptureError,
+    SagittalMotions,
     _joint_of,
     moving_joints,
     push_point,
@@ -72,6 +73,9 @@ class LinearBody:
         joints: the joints moving in V, by URDF name; ``actuation`` B (r x len(joints)), ``standing_torque``
             tau_0 of each, ``torque_limit`` its bound, ``angle_room`` (len(joints) x 2) its position limits about
             its standing angle, ``velocity_limit`` its rate's bound (rad/s; inf: none).
+        wheel_joints: per joint flywheel (the motions after ``base``, in their order) its joints as
+            ``(q index, v index, sign)`` in Pinocchio's vectors, each turning by ``sign`` times the motion's
+            coordinate (`upright.capture.JointMotion`).
         momentum: A, the centroidal angular momentum about y per unit rate of each motion (N m s).
         mass, height: the robot's (kg) and its CoM above the soles (m).
         cop_range: the usable CoP range along x about the feet centre (m), over which the CoM stands (as
@@ -89,6 +93,7 @@ class LinearBody:
     torque_limit: np.ndarray
     angle_room: np.ndarray
     velocity_limit: np.ndarray
+    wheel_joints: tuple[tuple[tuple[int, int, float], ...], ...]
     momentum: np.ndarray
     mass: float
     height: float
@@ -114,12 +119,18 @@ def linear_body(
     model, data = robot.model, robot.model.createData()
     q0 = robot.standing_configuration()
 
-    def basis(q: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
-        mo = sagittal_motions(robot, q)
-        names = ("com_x", "com_z", "base") + tuple(j.name for j in mo.joints)
-        return names, np.column_stack([mo.com, mo.height, mo.base] + [j.velocity for j in mo.joints])
+    def columns(mo: SagittalMotions) -> np.ndarray:
+        return np.column_stack([mo.com, mo.height, mo.base] + [j.velocity for j in mo.joints])
 
-    names, v = basis(q0)
+    def basis(q: np.ndarray) -> np.ndarray:
+        return columns(sagittal_motions(robot, q))
+
+    standing = sagittal_motions(robot, q0)
+    names = ("com_x", "com_z", "base") + tuple(j.name for j in standing.joints)
+    v = columns(standing)
+    wheels = tuple(
+        tuple((model.joints[_joint_of(model, idx)].idx_q, idx, sign) for idx, sign in j.joints) for j in standing.joints
+    )
     nv, n = model.nv, model.nv - 6
     pin.computeJointJacobians(model, data, q0)
     pin.updateFramePlacements(model, data)
@@ -134,7 +145,7 @@ def linear_body(
     tau0 = (np.linalg.lstsq(stacked / scale, gravity, rcond=None)[0] / scale)[:n]
 
     def generalized(q: np.ndarray) -> np.ndarray:
-        return basis(q)[1].T @ (pin.computeGeneralizedGravity(model, data, q) - select.T @ tau0)
+        return basis(q).T @ (pin.computeGeneralizedGravity(model, data, q) - select.T @ tau0)
 
     h = FINITE_DIFFERENCE_STEP
     stiffness = np.column_stack(
@@ -164,6 +175,7 @@ def linear_body(
         torque_limit=torque_limit_fraction * np.asarray(model.effortLimit[6:][moving], float),
         angle_room=room,
         velocity_limit=rate_limit,
+        wheel_joints=wheels,
         momentum=data.Ag[4] @ v,
         mass=robot.mass,
         height=height,
@@ -201,7 +213,6 @@ def state_coordinates(
     state's centroidal angular momentum shows how much that is."""
     model, data = robot.model, robot.model.createData()
     q0 = robot.standing_configuration()
-    wheels = {m.name: m.joints for m in sagittal_motions(robot, q0).joints}
 
     def pitch(rotation: np.ndarray) -> float:
         return float(pin.log3(rotation @ pin.Quaternion(q0[6], q0[3], q0[4], q0[5]).matrix().T)[1])
@@ -213,11 +224,9 @@ def state_coordinates(
     phi, rate = np.zeros(len(body.motions)), np.zeros(len(body.motions))
     phi[:3] = com[0] - centre[0], com[2] - centre[2] - body.height, pitch(rotation)
     rate[:3] = com_rate[0], com_rate[2], (rotation @ v[3:6])[1]
-    for i, name in enumerate(body.motions[3:], start=3):
-        joints = wheels[name]
-        iq = [model.joints[_joint_of(model, idx)].idx_q for idx, _ in joints]
-        phi[i] = float(np.mean([sign * (q[k] - q0[k]) for k, (_, sign) in zip(iq, joints, strict=True)]))
-        rate[i] = float(np.mean([sign * v[idx] for idx, sign in joints]))
+    for i, joints in enumerate(body.wheel_joints, start=3):
+        phi[i] = float(np.mean([sign * (q[iq] - q0[iq]) for iq, _, sign in joints]))
+        rate[i] = float(np.mean([sign * v[iv] for _, iv, sign in joints]))
     return phi, rate
 
 

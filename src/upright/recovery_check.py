@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from upright.capture import CaptureError, _joint_of, sagittal_motions, standing_support
+from upright.capture import CaptureError, standing_support
 from upright.linear_body import BodyRecovery, LinearBody
 from upright.model import RobotModel
 from upright.physics import GRAVITY
@@ -114,12 +114,7 @@ class _Poses:
         self.base0 = pin.Quaternion(self.q0[6], self.q0[3], self.q0[4], self.q0[5]).matrix()
         legs = [6 + int(j) for s in robot.spec.soles for j in robot.limb_joints(s.name)]
         self.free = np.r_[0:6, legs]
-        wheels = {m.name: m.joints for m in sagittal_motions(robot, self.q0).joints}
-        self.wheels = [
-            (i, [(model.joints[_joint_of(model, idx)].idx_q, sign) for idx, sign in wheels[name]])
-            for i, name in enumerate(body.motions)
-            if name in wheels
-        ]
+        self.wheels = [(i, [(iq, sign) for iq, _, sign in joints]) for i, joints in enumerate(body.wheel_joints, 3)]
 
     def pose(self, phi: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
         """``(q, residual)``: `pose_at` from ``start``."""
