@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test lint install clean
+.PHONY: demo test lint install clean ocp-venv test-ocp
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,23 @@ $(STAMP): pyproject.toml | $(BIN)/python
 $(DEV_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@ $(STAMP)
+
+# `upright recover` needs crocoddyl, whose wheels are built against one Pinocchio release: its own venv.
+OCP_VENV := .venv-ocp
+OCP_STAMP := $(OCP_VENV)/.installed
+OCP_PINS := pin==4.0.0 libpinocchio==4.0.0 crocoddyl==3.2.1 libcrocoddyl==3.2.1
+
+$(OCP_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(OCP_VENV)
+	$(OCP_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(OCP_VENV)/bin/python -m pip install --quiet -e . 'pytest>=8.0'
+	$(OCP_VENV)/bin/python -m pip install --quiet --no-deps $(OCP_PINS)
+	touch $@
+
+ocp-venv: $(OCP_STAMP)
+
+test-ocp: $(OCP_STAMP)
+	$(OCP_VENV)/bin/python -m pytest tests/test_recovery_ocp.py tests/test_cli.py::test_recover_says_in_one_line_what_it_needs_or_what_it_did
 
 install: $(STAMP)
 
@@ -32,4 +49,4 @@ lint: $(DEV_STAMP)
 	$(BIN)/mypy
 
 clean:
-	rm -rf $(VENV) runs build src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(OCP_VENV) runs build src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

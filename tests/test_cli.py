@@ -205,6 +205,23 @@ def test_capture_whole_body_nonlinear_says_whether_each_recovery_holds() -> None
     )
 
 
+def test_recover_says_in_one_line_what_it_needs_or_what_it_did() -> None:
+    """`upright recover`: without crocoddyl (as in .venv) a one-line error naming `make ocp-venv`; with it (as in
+    .venv-ocp, `make test-ocp`) the plan's and the play's lines."""
+    try:
+        import crocoddyl  # noqa: F401
+    except ImportError:
+        result = upright("recover", "talos", "--impulse", "-10")
+        assert result.returncode == 2 and result.stdout == ""
+        assert len(result.stderr.splitlines()) == 1 and "make ocp-venv" in result.stderr
+        return
+    result = upright("recover", "talos", "--impulse", "-10", "--horizon", "0.5", "--iterations", "20")
+    assert result.returncode == 0, result.stderr
+    assert "  plan       converged" in result.stdout
+    assert "  touched    the feet only" in result.stdout
+    assert "  recovered  True" in result.stdout
+
+
 def _synthetic_run(
     path: Path,
     robot: str,

@@ -134,6 +134,39 @@ def _parser() -> argparse.ArgumentParser:
         help="with --from: a time (s) or an event of the run (push_start, hand_detach_left, hand_detach_right, "
         "seat_off, switch, settled; default: switch)",
     )
+    recover = sub.add_parser(
+        "recover",
+        help="solve a whole-body optimal recovery of a shove without a step (Crocoddyl) and play it in MuJoCo",
+    )
+    recover.add_argument("name", metavar="NAME", help=f"a registered robot ({', '.join(sorted(ROBOTS))})")
+    recover.add_argument(
+        "--impulse", type=float, required=True, metavar="N_S", help="the shove along x (N s; > 0 forward, < 0 back)"
+    )
+    recover.add_argument(
+        "--body", default=None, metavar="LINK", help="the link shoved, 0.1 s (default: the torso, as scenario pushes)"
+    )
+    recover.add_argument(
+        "--cop-margin", type=float, default=0.01, metavar="M", help="the soles' CoP margin (m; default: 0.01)"
+    )
+    recover.add_argument("--horizon", type=float, default=1.5, metavar="T", help="the plan's length (s; default: 1.5)")
+    recover.add_argument(
+        "--iterations", type=int, default=600, metavar="N", help="the solver's iterations at most (default: 600)"
+    )
+    recover.add_argument(
+        "--no-velocity-limits",
+        action="store_true",
+        help="let the joints pass their URDF velocity limits (the simulator does not enforce them)",
+    )
+    recover.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write the plan (xs, us, gains: .npz) to FILE"
+    )
+    recover.add_argument(
+        "--warm",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="start the solver from a plan --out wrote (e.g. an easier shove's: continuation) instead of standing",
+    )
     export = sub.add_parser(
         "export-mjcf",
         help="write a scenario's simulated robot and scene, at its starting posture, as an MJCF file",
@@ -619,6 +652,69 @@ def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: flo
     return 0
 
 
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from upright import recovery_ocp
+    from upright.model import RobotModel
+    from upright.robots import get_robot_spec
+
+    recovery_ocp.require_crocoddyl()
+    config = recovery_ocp.OcpConfig(
+        horizon=args.horizon,
+        cop_margin=args.cop_margin,
+        velocity_limits=not args.no_velocity_limits,
+        iterations=args.iterations,
+    )
+    robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
+    shove = recovery_ocp.Shove(args.impulse, args.body)
+    body = shove.body or robot.spec.torso_link
+    print(
+        f"{args.name}: {args.impulse:+g} N s on {body} over {shove.duration:g} s from {shove.start:g} s, "
+        "standing on the floor under the standing balance"
+    )
+    x0 = recovery_ocp.shoved_state(robot, shove)
+    print(
+        f"solving {config.horizon:g} s of whole-body optimal control from {shove.end:g} s "
+        f"(at most {config.iterations} iterations)"
+    )
+    warm = recovery_ocp.load(args.warm) if args.warm is not None else None
+    plan = recovery_ocp.solve(robot, x0, config, t0=shove.end, warm=warm)
+    verdict = "converged" if plan.converged else "not converged"
+    print(f"  plan       {verdict} after {plan.iterations} iterations (cost {plan.cost:.3g})")
+    print(
+        f"             base pitch {plan.max_pitch:+.1f} deg at most; "
+        f"the least sole normal force {plan.min_normal_force:.0f} N"
+    )
+    print(
+        f"             past its limits by: CoP {plan.cop_excess * 1000:.1f} mm, "
+        f"joint range {plan.limit_excess:.3f} rad, joint rate {plan.rate_excess:.2f} rad/s"
+    )
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        recovery_ocp.save(plan, args.out)
+        print(f"  wrote {args.out}")
+    played = recovery_ocp.play(robot, plan, shove)
+    print(
+        "played in MuJoCo (the standing balance, the plan's torques and feedback, the standing balance from its end):"
+    )
+    print(f"  base tilt  {played.max_base_tilt:.1f} deg at {played.max_base_tilt_time:.2f} s at most")
+    print(f"  soles      tilting {played.max_sole_tilt:.2f} deg, heights within {played.sole_lift * 1000:.1f} mm")
+    print(
+        f"  tracking   the CoM within {played.tracking * 1000:.1f} mm of the plan's; "
+        f"a torque at its effort in {played.saturated:.0%} of the ticks"
+    )
+    others = sorted(played.touched - played.feet)
+    print(f"  touched    {'the feet only' if not others else ', '.join(others)}")
+    print(
+        f"  at the end the CoM {played.final_offset * 1000:.1f} mm from standing's, "
+        f"{played.settled_motion * 1000:.1f} mm in the last 0.2 s"
+    )
+    print(
+        f"  recovered  {played.recovered()}  "
+        "(standing still on the feet, the base within 45 deg, the soles within 1 deg)"
+    )
+    return 0
+
+
 def _cmd_check_robot(args: argparse.Namespace) -> int:
     """Print each check of `upright.check_robot` as it is done; exit 1 when one fails."""
     from upright.check_robot import Check, check_robot
@@ -788,6 +884,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_check_robot(args)
         if args.command == "capture":
             return _cmd_capture(args)
+        if args.command == "recover":
+            return _cmd_recover(args)
         if args.command == "replay":
             return _cmd_replay(args)
         if args.command == "export-mjcf":
