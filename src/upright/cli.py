@@ -664,6 +664,7 @@ def _cmd_recover(args: argparse.Namespace) -> int:
         velocity_limits=not args.no_velocity_limits,
         iterations=args.iterations,
     )
+    warm = recovery_ocp.load(args.warm) if args.warm is not None else None
     robot = RobotModel(get_robot_spec(args.name), with_geometry=True)
     shove = recovery_ocp.Shove(args.impulse, args.body)
     body = shove.body or robot.spec.torso_link
@@ -676,7 +677,6 @@ def _cmd_recover(args: argparse.Namespace) -> int:
         f"solving {config.horizon:g} s of whole-body optimal control from {shove.end:g} s "
         f"(at most {config.iterations} iterations)"
     )
-    warm = recovery_ocp.load(args.warm) if args.warm is not None else None
     plan = recovery_ocp.solve(robot, x0, config, t0=shove.end, warm=warm)
     verdict = "converged" if plan.converged else "not converged"
     print(f"  plan       {verdict} after {plan.iterations} iterations (cost {plan.cost:.3g})")

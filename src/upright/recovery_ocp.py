@@ -383,6 +383,8 @@ def play(
 ) -> PlayedRecovery:
     """The MuJoCo play of the module docstring: the policy from the shove's end to ``handover`` s (default the
     plan's end), then ``tail`` s of the standing balance."""
+    if abs(recovery.t0 - shove.end) > 1e-9:
+        raise UprightError(f"the plan starts at {recovery.t0:g} s, this shove ends at {shove.end:g} s")
     model = robot.model
     nq = model.nq
     sim, before = _shoved(robot, shove)
