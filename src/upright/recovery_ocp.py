@@ -42,6 +42,7 @@ from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import SurfaceContactConfig
 from upright.control.wbc import PassivityWbc, WbcReference
 from upright.errors import UprightError
+from upright.metrics import tilt_degrees
 from upright.model import RobotModel, tilt_from_vertical
 from upright.run import RunLog, simulate
 from upright.sim.scene import FloorScene
@@ -415,7 +416,7 @@ def play(
     touched |= {b for row in log.contact_bodies for b in row.split(",") if b}
     times.extend(log.t)
     qs.extend(log.q)
-    base = np.array([tilt_from_vertical(pin.Quaternion(q[6], q[3], q[4], q[5]).matrix()) for q in qs])
+    base = tilt_degrees(np.array(qs))
     placements = [[robot.frame_placement(q, s.name) for s in robot.spec.soles] for q in qs]
     sole_tilt = max(tilt_from_vertical(p.rotation) for row in placements for p in row)
     heights = np.array([[p.translation[2] for p in row] for row in placements])
