@@ -17,9 +17,9 @@ joint's position within its URDF range and its rate within its URDF velocity lim
 ``torque_fraction`` of their URDF effort (box-FDDP). A barrier is a penalty, not a hard constraint: the result
 reports how far each limit was passed (`OptimalRecovery`), and the MuJoCo play is the judge.
 
-**The play.** One MuJoCo run from standing: the standing balance through the shove, then the plan's torques
-with its own feedback, ``u = u_k - K_k (x (-) x_k) + D qdot + F tanh(qdot / 0.02)`` (K the solver's Riccati
-gains; D and F the URDF's joint damping and Coulomb friction, which the simulator has and the problem does
+**The play.** One MuJoCo run from standing: the standing balance (`standing_balance`) through the shove, then the
+plan's torques with its own feedback, ``u = u_k - K_k (x (-) x_k) + D qdot + F tanh(qdot / 0.02)`` (K the solver's
+Riccati gains; D and F the URDF's joint damping and Coulomb friction, which the simulator has and the problem does
 not), clipped by the motors to the effort, then the standing balance again from ``handover``. The robot's
 armature, which the simulator has, is in the problem's mass matrix (Pinocchio's ``model.armature``).
 
@@ -184,8 +184,10 @@ def require_crocoddyl() -> Any:
 
 
 def standing_balance(robot: RobotModel, cop_margin: float = 0.01) -> BalanceController:
-    """The shipped standing balance (`upright.control.cmp`'s limit with the angular momentum) holding the
-    standing posture and CoM, on both feet with friction 0.8 and the CoP ``cop_margin`` (m) inside the soles."""
+    """The standing balance holding the standing posture and CoM, on both feet with friction 0.8 and the CoP
+    ``cop_margin`` (m) inside the soles: `upright.control.cmp`'s limit with the DCM alone (`CmpLimitConfig`'s
+    default, as the floor shoves of tests/test_push_recovery.py; the scenarios ship it with the angular
+    momentum)."""
     wbc = PassivityWbc(robot)
     for contact in foot_contacts(robot, FOOT_FRICTION, SurfaceContactConfig(cop_margin=cop_margin)):
         wbc.add_contact(contact)
