@@ -494,8 +494,8 @@ def _rate_limits(robot: RobotModel, motions: SagittalMotions) -> RateLimits:
     """`RateLimits` of every actuated joint that moves in ``motions`` (`moving_joints`) and has a URDF velocity
     limit, at that limit."""
     rates = np.column_stack([motions.base[6:], motions.com[6:]] + [m.velocity[6:] for m in motions.joints])
-    limits = np.asarray(robot.model.velocityLimit[6:], float)
-    moving = np.intersect1d(moving_joints(rates), np.flatnonzero(np.isfinite(limits) & (limits > 0.0)))
+    limits = robot.rate_limit
+    moving = np.intersect1d(moving_joints(rates), np.flatnonzero(np.isfinite(limits)))
     return RateLimits(tuple(robot.joint_names[i] for i in moving), rates[moving], limits[moving])
 
 

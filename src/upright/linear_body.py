@@ -158,10 +158,7 @@ def linear_body(
     moving = moving_joints(v[6:])
     iq = [model.joints[_joint_of(model, 6 + int(i))].idx_q for i in moving]
     room = np.column_stack([model.lowerPositionLimit[iq] - q0[iq], model.upperPositionLimit[iq] - q0[iq]])
-    rate_limit = np.full(len(moving), np.inf)
-    if velocity_limits:
-        urdf = np.asarray(model.velocityLimit[6:][moving], float)
-        rate_limit = np.where(np.isfinite(urdf) & (urdf > 0.0), urdf, np.inf)
+    rate_limit = robot.rate_limit[moving] if velocity_limits else np.full(len(moving), np.inf)
     pin.ccrba(model, data, q0, np.zeros(nv))
     height, cop_range = standing_support(robot, q0, cop_margin)
     return LinearBody(

@@ -502,6 +502,9 @@ class RobotModel:
         self.position_lower = np.array(model.lowerPositionLimit[7:], dtype=float)
         self.position_upper = np.array(model.upperPositionLimit[7:], dtype=float)
         self.velocity_limit = np.array(model.velocityLimit[6:], dtype=float)
+        # the same with inf where the URDF gives none (0 or not finite): the bound a rate is held to (rad/s)
+        limited = np.isfinite(self.velocity_limit) & (self.velocity_limit > 0.0)
+        self.rate_limit = np.where(limited, self.velocity_limit, np.inf)
         self._frame_ids = {name: model.getFrameId(name) for name in self.contact_specs}
         self._contact_rows = {n: 6 if isinstance(c, SoleSpec) else 3 for n, c in self.contact_specs.items()}
         self._lazy_data = model.createData()  # for what ModelTerms computes on first use, at its own (q, v)

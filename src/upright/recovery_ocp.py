@@ -248,11 +248,10 @@ def solve(
     actuation = croc.ActuationModelFloatingBase(state)
     nu = actuation.nu
     x_stand = np.r_[q_stand, np.zeros(nv)]
-    effort = np.asarray(model.effortLimit[6:], float)
-    rate = np.asarray(model.velocityLimit[6:], float) if c.velocity_limits else np.full(nv - 6, np.inf)
-    rate = np.where(np.isfinite(rate) & (rate > 0.0), rate, np.inf)
-    room_lo = np.r_[np.full(6, -np.inf), model.lowerPositionLimit[7:] - q_stand[7:], np.full(6, -np.inf), -rate]
-    room_hi = np.r_[np.full(6, np.inf), model.upperPositionLimit[7:] - q_stand[7:], np.full(6, np.inf), rate]
+    effort = robot.effort_limit
+    rate = robot.rate_limit if c.velocity_limits else np.full(nv - 6, np.inf)
+    room_lo = np.r_[np.full(6, -np.inf), robot.position_lower - q_stand[7:], np.full(6, -np.inf), -rate]
+    room_hi = np.r_[np.full(6, np.inf), robot.position_upper - q_stand[7:], np.full(6, np.inf), rate]
     soles = list(zip(frames, robot.spec.soles, strict=True))
 
     def costs_and_contacts(terminal: bool, u_ref: np.ndarray) -> Any:
@@ -333,8 +332,7 @@ def _summarise(
     forces: np.ndarray,
 ) -> OptimalRecovery:
     """`OptimalRecovery` of a solution; ``forces`` (N x soles x 6): each sole's wrench in its centre frame."""
-    model = robot.model
-    nq = model.nq
+    nq = robot.nq
     q_stand = robot.standing_configuration()
     rot0 = pin.Quaternion(q_stand[6], q_stand[3], q_stand[4], q_stand[5]).matrix()
     pitch = [math.degrees(pin.log3(pin.Quaternion(x[6], x[3], x[4], x[5]).matrix() @ rot0.T)[1]) for x in xs]
@@ -343,12 +341,10 @@ def _summarise(
     half = np.array([0.5 * np.array(s.size) - c.cop_margin for s in robot.spec.soles])
     cop_excess = float(np.max(np.abs(cop) - half[None]).clip(min=0.0))
     q = xs[:, 7:nq]
-    limit_excess = float(np.max([model.lowerPositionLimit[7:] - q, q - model.upperPositionLimit[7:]]).clip(min=0.0))
+    limit_excess = float(np.max([robot.position_lower - q, q - robot.position_upper]).clip(min=0.0))
     rate_excess = 0.0
     if c.velocity_limits:
-        rate = np.asarray(model.velocityLimit[6:], float)
-        rate = np.where(np.isfinite(rate) & (rate > 0.0), rate, np.inf)
-        rate_excess = float((np.abs(xs[:, nq + 6 :]) - rate).max().clip(min=0.0))
+        rate_excess = float((np.abs(xs[:, nq + 6 :]) - robot.rate_limit).max().clip(min=0.0))
     return OptimalRecovery(
         config=c,
         t0=t0,
@@ -393,7 +389,7 @@ def play(
     sim, before = _shoved(robot, shove)
     times, qs = list(before.t), list(before.q)
     touched = {b for row in before.contact_bodies for b in row.split(",") if b}
-    effort = np.asarray(model.effortLimit[6:], float)
+    effort = robot.effort_limit
     damping, friction = np.asarray(model.damping[6:], float), np.asarray(model.friction[6:], float)
     dt = recovery.config.dt
     n = len(recovery.us)
