@@ -127,12 +127,29 @@ def test_the_chair_rise_recovers_a_10_Ns_backward_shove(at: float) -> None:
 @pytest.mark.parametrize("angle", range(0, 360, 45))
 def test_after_the_wall_run_a_20_Ns_shove_is_recovered_in_every_direction(angle: int) -> None:
     """Issue 13's shoves after settling: 20 N s at 3.5 s in the 8 horizontal directions, feet flat, standing
-    still again (the README's push table; 30 N s forward and backward still fall)."""
+    still again (the README's push table; 30 N s forward still falls)."""
     log, metrics = record(build(load_scenario("wall", _shoved(angle, IMPULSE, 3.5, 6.0))))
     assert metrics.success, metrics.failure_reason
     after = log["t"] >= 3.5
     assert log["foot_tilt_deg"][after].max() < 1.0
     assert np.linalg.norm(log["com"][after][-1, :2] - log["com"][after][0, :2]) < 0.05  # back where it stood
+
+
+@pytest.mark.parametrize("scenario", ["wall", "chair"])
+def test_standing_a_30_Ns_backward_shove_is_recovered_with_the_arm_swing_and_without_it_is_not(scenario: str) -> None:
+    """Issue 13's 30 N s backward on the torso at 3.5 s: the arms swing forward and up (`control/arm_swing.py`)
+    and take its angular momentum, the base within 45 degrees, the feet flat; with the trunk alone it falls or
+    rocks a foot."""
+    shove = _shoved(180, 30.0, 3.5, 6.0)
+    log, metrics = record(build(load_scenario(scenario, shove)))
+    after = log["t"] >= 3.5
+    assert metrics.success, metrics.failure_reason
+    assert metrics.max_base_tilt_deg < 45.0 and log["foot_tilt_deg"][after].max() < 1.0
+    swinging = log["t"][log["arm_swing"] > 0.0]
+    assert 3.5 < swinging[0] < 3.53 and log["arm_swing"].max() == pytest.approx(0.8)  # fired, at full scale
+    without, alone = record(build(load_scenario(scenario, [*shove, 'arm_swing.motion=""'])))
+    assert not (alone.success and without["foot_tilt_deg"][after].max() < 1.0 and alone.max_base_tilt_deg < 45.0)
+    assert not without["arm_swing"].any()
 
 
 def _moving_start(talos: RobotModel, drop: float, margin: float, beyond: float) -> tuple[np.ndarray, np.ndarray]:

@@ -167,6 +167,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="start the solver from a plan --out wrote (e.g. an easier shove's: continuation) instead of standing",
     )
+    recover.add_argument(
+        "--swing-out",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="write the plan's arm motion as an arm swing, a scenario's [arm_swing] motion",
+    )
     export = sub.add_parser(
         "export-mjcf",
         help="write a scenario's simulated robot and scene, at its starting posture, as an MJCF file",
@@ -692,6 +699,11 @@ def _cmd_recover(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         recovery_ocp.save(plan, args.out)
         print(f"  wrote {args.out}")
+    if args.swing_out is not None:
+        args.swing_out.parent.mkdir(parents=True, exist_ok=True)
+        source = f"upright recover {args.name} --impulse {args.impulse:g} (its plan's arm joints every 0.02 s)"
+        args.swing_out.write_text(recovery_ocp.arm_swing(robot, plan, source).to_toml())
+        print(f"  wrote {args.swing_out}")
     played = recovery_ocp.play(robot, plan, shove)
     print(
         "played in MuJoCo (the standing balance, the plan's torques and feedback, the standing balance from its end):"

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from upright.control.arm_swing import ArmSwingMotion
 from upright.control.balance import BalanceController, foot_contacts
 from upright.control.cmp import CmpLimitConfig
 from upright.control.contacts import SurfaceContactConfig
@@ -360,6 +361,18 @@ def _summarise(
         rate_excess=rate_excess,
         min_normal_force=float(fz.min()),
         sole_wrenches=forces,
+    )
+
+
+def arm_swing(robot: RobotModel, plan: OptimalRecovery, source: str = "") -> ArmSwingMotion:
+    """The plan's arm motion as an `ArmSwingMotion` (offsets from the standing pose every 0.02 s), answering
+    the CAM about y the plan starts from."""
+    nq = robot.model.nq
+    x0 = plan.xs[0]
+    cam = pin.computeCentroidalMomentum(robot.model, robot.model.createData(), x0[:nq], x0[nq:]).angular
+    standing = robot.standing_configuration()[7:]
+    return ArmSwingMotion.from_plan(
+        list(robot.joint_names), standing, plan.xs[:, 7:nq], plan.config.dt, cam=float(cam[1]), source=source
     )
 
 

@@ -56,6 +56,7 @@ import numpy as np
 import pinocchio as pin
 
 from upright.control import dcm
+from upright.control.arm_swing import IDLE, ArmSwing, ArmSwingConfig, ArmSwingMotion, SwingState
 from upright.control.balance import quintic
 from upright.control.cam import CamConfig, CamOptimizer, CamReference, CamReferenceConfig, CamSolution
 from upright.control.cmp import CmpLimitConfig
@@ -260,6 +261,7 @@ class StandUpTick:
     tau_ref: np.ndarray
     cam_regime: str
     cam: CamSolution | None
+    arm_swing: SwingState
     wbc: WbcResult
 
 
@@ -297,9 +299,11 @@ class StandUp:
         *,
         observer: ObserverConfig | None = None,
         cam: CamConfig | None = None,
+        arm_swing: ArmSwingConfig | None = None,
     ) -> None:
         """``observer``: the gains of (23)-(24); ``cam``: the motion optimizer (8)-(10) and the gains of the CAM
-        reference (21)."""
+        reference (21); ``arm_swing``: the standing robot's arm swing (`upright.control.arm_swing`; none by
+        default)."""
         self.robot = robot
         self.wbc = wbc
         self.config = c = config or StandUpConfig()
@@ -381,6 +385,10 @@ class StandUp:
         self._arm_masks: dict[bytes, np.ndarray] = {}  # adjusted arm joints -> which of the optimizer's arms
         self._base_log = pin.log3(self._base_rotation0.T @ upright)  # the base's rotation to upright, base frame
         self._base_log_world = self._base_rotation0 @ self._base_log
+        swing = arm_swing or ArmSwingConfig()
+        self.arm_swing = (
+            ArmSwing(ArmSwingMotion.load(swing.motion), list(robot.joint_names), swing) if swing.motion else None
+        )
 
     # -- per tick ----------------------------------------------------------------------------------------
     def command(self, terms: ModelTerms, t: float) -> WbcResult:
@@ -419,6 +427,10 @@ class StandUp:
             self._last_optimized = reference
         elif cfg.use_cam and self._last_optimized is not None:
             reference = self._return_to_posture(t, reference)
+        swing = IDLE
+        if self.arm_swing is not None:
+            swing = self.arm_swing.update(t, float(terms.centroidal_momentum[4]), self.phase is Phase.STANDING)
+            reference = self.arm_swing.apply(reference, swing)
         result = self.wbc.command(terms, reference, t)
         self._last_force = result.qp.com_wrench[:3]
         self.ticks.append(
@@ -439,6 +451,7 @@ class StandUp:
                 tau_ref=tau_ref,
                 cam_regime=self.cam_reference.regime,
                 cam=solution,
+                arm_swing=swing,
                 wbc=result,
             )
         )

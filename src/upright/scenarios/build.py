@@ -65,6 +65,7 @@ def _controller(robot: RobotModel, q0: np.ndarray, s: Scenario, scene: WallScene
         s.strategy,
         observer=s.observer,
         cam=s.cam,
+        arm_swing=s.arm_swing,
     )
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
+from upright.control.arm_swing import ArmSwingConfig
 from upright.control.cam import CamConfig
 from upright.control.contacts import ContactConfig, ContactsConfig, SurfaceContactConfig
 from upright.control.observer import ObserverConfig
@@ -154,6 +155,7 @@ class Scenario:
     strategy: StandUpConfig = field(default_factory=StandUpConfig)
     wbc: WbcConfig = field(default_factory=WbcConfig)
     cam: CamConfig = field(default_factory=CamConfig)
+    arm_swing: ArmSwingConfig = field(default_factory=ArmSwingConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     disturbance: DisturbanceSection = field(default_factory=DisturbanceSection)
     sensors: SensorConfig = field(default_factory=SensorConfig)

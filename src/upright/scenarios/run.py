@@ -98,6 +98,7 @@ def _log_arrays(built: Built, controller: StandUp, run: RunLog) -> dict[str, np.
         "cam_ref": np.array([tk.cam_ref for tk in ticks]),
         "cam_optimized": np.array([tk.cam.cam if tk.cam is not None else np.zeros(3) for tk in ticks]),
         "tau_y_ref": np.array([tk.tau_ref[1] for tk in ticks]),
+        "arm_swing": np.array([tk.arm_swing.amplitude for tk in ticks]),
         "base_rotation_cmd": np.array([tk.reference.base_rotation for tk in ticks]),
         "joint_cmd": np.array([tk.reference.joint_positions for tk in ticks]),
         "torque_ratio": np.array([tk.wbc.torque_ratio for tk in ticks]),
