@@ -69,3 +69,18 @@ def test_the_plan_played_in_mujoco_follows_it_and_recovers(
     assert played.recovered()
     assert played.max_sole_tilt < 0.2
     assert abs(plan.max_pitch) > 0.2  # the shove did turn the base
+
+
+def test_a_plans_arm_swing_is_its_arm_joints_offsets_from_standing(
+    talos: RobotModel, gentle: tuple[recovery_ocp.Shove, recovery_ocp.OptimalRecovery]
+) -> None:
+    """`upright recover --swing-out`: every other knot (0.02 s) of the plan's 14 arm joints, less the standing
+    pose, answering the sign of the backward shove's CAM about y."""
+    _, plan = gentle
+    swing = recovery_ocp.arm_swing(talos, plan, "a test")
+    nq = talos.model.nq
+    index = [talos.joint_names.index(j) for j in swing.joints]
+    assert len(index) == 14 and all(talos.joint_names[i].startswith("arm_") for i in index)
+    standing = talos.standing_configuration()[7:]
+    assert swing.dt == pytest.approx(0.02) and swing.cam_sign == -1.0
+    assert np.allclose(swing.offsets[3], plan.xs[6, 7:nq][index] - standing[index])
