@@ -313,3 +313,14 @@ def test_capture_whole_body_from_a_run_bounds_the_state_it_reached(tmp_path: Pat
     expected = math.degrees(least_base_tilt(body, start, start_phi=phi).peak_angle)
     assert float(lines[-1].split()[-2]) == pytest.approx(expected, abs=0.05) and expected > 5.0
     one_line_error(upright("capture", "talos", "--whole-body", "--from", str(path), "--impulses", "30"), "--impulses")
+
+
+def test_the_run_summary_says_when_the_arm_swing_played_from_the_log() -> None:
+    from upright.cli import _arm_swing_row
+
+    t = np.arange(6) * 0.001
+    assert _arm_swing_row({"t": t, "arm_swing": np.array([0.0, 0.0, 0.3, 0.8, 0.8, 0.0])}) == [
+        ("arm swing", "from 0.002 s, amplitude 0.80")
+    ]
+    assert _arm_swing_row({"t": t, "arm_swing": np.zeros(6)}) == []
+    assert _arm_swing_row({"t": t}) == []  # a log written before the swing

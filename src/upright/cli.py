@@ -319,6 +319,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         *([("seat-off", fmt(ev.seat_off))] if ev.seat_off is not None else []),
         ("switch", fmt(ev.switch)),
         ("settled", fmt(ev.settled)),
+        *_arm_swing_row(result.log),
         ("peak CoM force x", f"{m.peak_com_wrench_x:.1f} N  ({m.max_com_acc_x / GRAVITY:.2f} m g)"),
         (
             "max CoM acceleration x",
@@ -336,6 +337,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for path in result.written:
         print(f"  wrote {out / path.name}")
     return 0 if m.success else 1
+
+
+def _arm_swing_row(log: dict[str, np.ndarray]) -> list[tuple[str, str]]:
+    """The run summary's line for the arm swing (`upright.control.arm_swing`), from the log: when it first
+    played and at what amplitude; none where it never did."""
+    amplitude = log.get("arm_swing")
+    if amplitude is None or not amplitude.any():
+        return []
+    start = float(log["t"][(amplitude > 0.0).argmax()])
+    return [("arm swing", f"from {start:.3f} s, amplitude {float(amplitude.max()):.2f}")]
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
