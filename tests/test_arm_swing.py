@@ -50,19 +50,19 @@ def test_a_motion_written_reads_back_and_a_plan_gives_the_offsets_of_its_arm_joi
     names = ["leg_1", "arm_1", "arm_2"]
     standing = np.array([0.1, 0.2, 0.3])
     positions = standing + np.outer(np.linspace(0.0, 1.0, 21), [5.0, 1.0, -1.0])  # rows 0.01 s apart
-    motion = ArmSwingMotion.from_plan(names, standing, positions, 0.01, cam=-9.7, source="a test")
+    motion = ArmSwingMotion.from_plan(names, ("arm_1", "arm_2"), standing, positions, 0.01, cam=-9.7, source='a "test"')
     assert motion.joints == ("arm_1", "arm_2") and motion.dt == pytest.approx(0.02) and motion.cam_sign == -1.0
     assert np.allclose(motion.offsets, np.outer(np.linspace(0.0, 1.0, 11), [1.0, -1.0]))
     path = tmp_path / "swing.toml"
     path.write_text(motion.to_toml())
     back = ArmSwingMotion.load(str(path))
-    assert back.joints == motion.joints and back.source == "a test" and np.allclose(back.offsets, motion.offsets)
+    assert back.joints == motion.joints and back.source == 'a "test"' and np.allclose(back.offsets, motion.offsets)
 
 
 def test_the_shipped_swing_fits_talos_and_starts_from_its_standing_arms(talos: RobotModel) -> None:
     motion = ArmSwingMotion.load(SHIPPED)
     assert motion.cam_sign == -1.0 and motion.duration == pytest.approx(1.5)
-    swing = ArmSwing(motion, list(talos.joint_names), ArmSwingConfig(motion=SHIPPED))
+    swing = ArmSwing(motion, talos.joint_names, ArmSwingConfig(motion=SHIPPED))
     assert all(talos.joint_names[i].startswith("arm_") for i in swing.index) and len(swing.index) == 14
     assert np.abs(motion.offsets[0]).max() < 0.05  # offsets from standing, not positions
     lower, upper = talos.position_lower[swing.index], talos.position_upper[swing.index]
@@ -80,7 +80,7 @@ def test_bad_swings_are_refused_in_one_line(tmp_path: Path, talos: RobotModel) -
     with pytest.raises(ArmSwingError, match="is not a motion file"):
         ArmSwingMotion.load(str(tmp_path / "bad.toml"))
     with pytest.raises(ArmSwingError, match="joints this robot does not have: a, b"):
-        ArmSwing(_motion(), list(talos.joint_names), ArmSwingConfig())
+        ArmSwing(_motion(), talos.joint_names, ArmSwingConfig())
     with pytest.raises(ArmSwingError, match="trigger"):
         ArmSwingConfig(trigger=0.0)
 

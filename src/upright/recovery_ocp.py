@@ -365,14 +365,15 @@ def _summarise(
 
 
 def arm_swing(robot: RobotModel, plan: OptimalRecovery, source: str = "") -> ArmSwingMotion:
-    """The plan's arm motion as an `ArmSwingMotion` (offsets from the standing pose every 0.02 s), answering
-    the CAM about y the plan starts from."""
+    """The plan's arm motion (the spec's ``arms`` group) as an `ArmSwingMotion` (offsets from the standing pose
+    every 0.02 s), answering the CAM about y the plan starts from."""
     nq = robot.model.nq
     x0 = plan.xs[0]
     cam = pin.computeCentroidalMomentum(robot.model, robot.model.createData(), x0[:nq], x0[nq:]).angular
     standing = robot.standing_configuration()[7:]
+    arms = robot.spec.joint_groups["arms"]
     return ArmSwingMotion.from_plan(
-        list(robot.joint_names), standing, plan.xs[:, 7:nq], plan.config.dt, cam=float(cam[1]), source=source
+        robot.joint_names, arms, standing, plan.xs[:, 7:nq], plan.config.dt, cam=float(cam[1]), source=source
     )
 
 

@@ -22,8 +22,10 @@ the motion the offsets return to zero in ``return_time`` s, and the swing can fi
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -140,30 +142,35 @@ class ArmSwingMotion:
     def to_toml(self) -> str:
         """The motion as TOML, readable by `load`."""
         rows = ",\n".join("  [" + ", ".join(f"{x:.4f}" for x in row) + "]" for row in self.offsets)
-        return (
-            f'source = "{self.source}"\n'
+        return (  # a JSON string is a TOML basic string
+            f"source = {json.dumps(self.source)}\n"
             f"cam_sign = {self.cam_sign:.0f}   # the CAM about y of the shove it answers\n"
             f"dt = {self.dt}   # s between rows\n"
-            f"joints = [{', '.join(repr(j).replace(chr(39), chr(34)) for j in self.joints)}]\n"
+            f"joints = {json.dumps(list(self.joints))}\n"
             f"offsets = [   # rad, from the joints' reference\n{rows},\n]\n"
         )
 
     @staticmethod
     def from_plan(
-        joint_names: list[str], standing: np.ndarray, joint_positions: np.ndarray, plan_dt: float, *, cam: float,
-        every: float = 0.02, prefix: str = "arm_", source: str = "",
+        joint_names: Sequence[str], joints: Sequence[str], standing: np.ndarray, joint_positions: np.ndarray,
+        plan_dt: float, *, cam: float, every: float = 0.02, source: str = "",
     ) -> ArmSwingMotion:  # fmt: skip
-        """The arm joints' (names starting with ``prefix``) offsets from ``standing`` along a plan's joint
-        positions (rows ``plan_dt`` s apart), every ``every`` s; ``cam``: the CAM about y (N m s) the plan
-        starts from, whose sign the motion answers."""
+        """The offsets of ``joints`` (e.g. the spec's ``arms`` group) from ``standing`` along a plan's joint
+        positions (columns in ``joint_names``' order, rows ``plan_dt`` s apart), every ``every`` s; ``cam``: the
+        CAM about y (N m s) the plan starts from, whose sign the motion answers."""
         step = max(1, round(every / plan_dt))
-        index = [i for i, name in enumerate(joint_names) if name.startswith(prefix)]
-        if not index:
-            raise ArmSwingError(f"no joint of the robot starts with {prefix!r}")
+        index = joint_indices(joint_names, joints)
         rows = np.asarray(joint_positions, float)[::step][:, index] - np.asarray(standing, float)[index]
-        return ArmSwingMotion(
-            tuple(joint_names[i] for i in index), step * plan_dt, rows, math.copysign(1.0, cam), source
-        )
+        return ArmSwingMotion(tuple(joints), step * plan_dt, rows, math.copysign(1.0, cam), source)
+
+
+def joint_indices(joint_names: Sequence[str], joints: Sequence[str]) -> np.ndarray:
+    """The places of ``joints`` among a robot's ``joint_names``; an `ArmSwingError` naming any it lacks."""
+    missing = [j for j in joints if j not in joint_names]
+    if missing:
+        raise ArmSwingError(f"the arm swing moves joints this robot does not have: {', '.join(missing)}")
+    names = list(joint_names)
+    return np.array([names.index(j) for j in joints], dtype=int)
 
 
 @dataclass(frozen=True)
@@ -180,13 +187,10 @@ IDLE = SwingState(0.0, math.nan)
 class ArmSwing:
     """Plays an `ArmSwingMotion` on the arm joints of a robot's reference, as the module docstring says."""
 
-    def __init__(self, motion: ArmSwingMotion, joint_names: list[str], config: ArmSwingConfig) -> None:
-        missing = [j for j in motion.joints if j not in joint_names]
-        if missing:
-            raise ArmSwingError(f"the arm swing moves joints this robot does not have: {', '.join(missing)}")
+    def __init__(self, motion: ArmSwingMotion, joint_names: Sequence[str], config: ArmSwingConfig) -> None:
+        self.index = joint_indices(joint_names, motion.joints)
         self.motion = motion
         self.config = config
-        self.index = np.array([joint_names.index(j) for j in motion.joints], dtype=int)
         self._start: float | None = None
         self._peak = 0.0
         self._armed = False

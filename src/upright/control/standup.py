@@ -386,9 +386,7 @@ class StandUp:
         self._base_log = pin.log3(self._base_rotation0.T @ upright)  # the base's rotation to upright, base frame
         self._base_log_world = self._base_rotation0 @ self._base_log
         swing = arm_swing or ArmSwingConfig()
-        self.arm_swing = (
-            ArmSwing(ArmSwingMotion.load(swing.motion), list(robot.joint_names), swing) if swing.motion else None
-        )
+        self.arm_swing = ArmSwing(ArmSwingMotion.load(swing.motion), robot.joint_names, swing) if swing.motion else None
 
     # -- per tick ----------------------------------------------------------------------------------------
     def command(self, terms: ModelTerms, t: float) -> WbcResult:
