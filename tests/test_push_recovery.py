@@ -49,7 +49,7 @@ def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotMo
     controller = BalanceController(wbc, lambda t: WbcReference.hold(com0, np.eye(3), q0[7:]))
     log = simulate(sim, talos, controller, 2.3)
     feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
-    assert {b for row in log.contact_bodies for b in row.split(",") if b} == feet  # no fall, nothing else touched
+    assert log.touched == feet  # no fall, nothing else touched
     moved = np.linalg.norm(log.com[:, :2] - com0[:2], axis=1)
     assert moved.max() > 0.02  # the shove did move it
     assert moved[log.t >= 2.2].max() < 0.02  # and it came back
@@ -213,7 +213,7 @@ def _recovers(talos: RobotModel, drop: float, margin: float, beyond: float, mome
     held = lambda t: WbcReference.hold(talos.com(standing), np.eye(3), standing[7:])  # noqa: E731
     log = simulate(sim, talos, BalanceController(wbc, held if drop == 0.0 else _rising(talos, q0, v0)), 3.0)
     feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
-    touched = {b for row in log.contact_bodies for b in row.split(",") if b}
+    touched = log.touched
     sole_z = np.array([talos.frame_placement(q, s.name).translation[2] for q in log.q[::20] for s in talos.spec.soles])
     home = talos.com(standing)
     still = np.linalg.norm(log.com[-1] - home) < 0.02 and np.linalg.norm(log.com[-200] - log.com[-1]) < 0.005

@@ -87,7 +87,7 @@ def test_hold_controller_keeps_talos_up_for_5_s(talos: RobotModel) -> None:
     sim.reset(q0)
     log = simulate(sim, talos, HoldController(talos, q0), 5.0)
     feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
-    assert {b for row in log.contact_bodies for b in row.split(",") if b} == feet
+    assert log.touched == feet
     assert np.max(np.linalg.norm(log.com - log.com[0], axis=1)) < 0.01
     tilt = [np.degrees(np.arccos(pin.Quaternion(q[3:7]).matrix()[2, 2])) for q in log.q]
     assert max(tilt) < 2.0

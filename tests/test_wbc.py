@@ -101,7 +101,7 @@ def test_recovers_from_a_20_Ns_push(talos: RobotModel, direction: tuple[float, f
     assert deviation[(log.t > 0.5) & (log.t < 0.9)].max() > 0.003  # the push did move it
     assert deviation[log.t >= 2.7].max() < 0.02
     feet = {sim.body_of_contact(s.name) for s in talos.spec.soles}
-    assert {b for row in log.contact_bodies for b in row.split(",") if b} == feet  # no fall, no stumble
+    assert log.touched == feet  # no fall, no stumble
 
 
 def _lean(talos: RobotModel, com_x: float, wall: float = 0.7, height: float = 1.1):
@@ -126,7 +126,7 @@ def test_holds_a_wall_lean_with_the_com_ahead_of_the_feet(talos: RobotModel) -> 
         end = talos.frame_placement(log.q[-1], name).translation
         assert np.linalg.norm(end - start) < 0.01, name
     allowed = {sim.body_of_contact(n) for n in talos.contact_specs}
-    assert {b for row in log.contact_bodies for b in row.split(",") if b} <= allowed
+    assert log.touched <= allowed
     hands_load = [np.linalg.norm(h.com_wrench[:3]) for h in controller.history]
     assert min(hands_load) > 0.9 * talos.mass * 9.81  # the contacts carry the robot throughout
     assert np.max(np.abs(log.com[-1] - log.com[0])) < 0.01

@@ -879,7 +879,7 @@ def _hold(args: argparse.Namespace, robot: typing.Any, scene: typing.Any, out: P
         written[:0] = [out / "video.mp4", out / "frame.png"]
     drift = float(np.linalg.norm(log.com[-1] - log.com[0]))
     feet = {sim.body_of_contact(sole.name) for sole in robot.spec.soles}
-    touched = {b for row in log.contact_bodies for b in row.split(",") if b}
+    touched = log.touched
     summary = {
         "robot": args.robot,
         "scene": args.scene,

@@ -402,7 +402,7 @@ def play(
     nq = model.nq
     sim, before = _shoved(robot, shove)
     times, qs = list(before.t), list(before.q)
-    touched = {b for row in before.contact_bodies for b in row.split(",") if b}
+    touched = before.touched
     effort = robot.effort_limit
     damping, friction = np.asarray(model.damping[6:], float), np.asarray(model.friction[6:], float)
     dt = recovery.config.dt
@@ -425,7 +425,7 @@ def play(
         state = sim.step(np.clip(tau, -effort, effort))
         touched |= sim.touching_bodies()
     log = simulate(sim, robot, standing_balance(robot), tail)
-    touched |= {b for row in log.contact_bodies for b in row.split(",") if b}
+    touched |= log.touched
     times.extend(log.t)
     qs.extend(log.q)
     base = tilt_degrees(np.array(qs))

@@ -55,6 +55,11 @@ class RunLog:
     wall_time: float
     error: str | None = None
 
+    @property
+    def touched(self) -> set[str]:
+        """Every robot body that touched the environment at some tick (``contact_bodies`` decoded)."""
+        return {body for row in self.contact_bodies for body in row.split(",") if body}
+
     def save(self, path: Path) -> None:
         np.savez_compressed(
             path,
