@@ -222,6 +222,32 @@ def test_recover_says_in_one_line_what_it_needs_or_what_it_did() -> None:
     assert "  recovered  True" in result.stdout
 
 
+def test_recover_via_refuses_in_one_line_a_continuation_that_is_not_one() -> None:
+    """`upright recover --via`: every step a shove of --impulse's sign and smaller, or a one-line error before
+    anything is solved (also without crocoddyl, as in .venv)."""
+    for via, impulse in (("20,35", "30"), ("-20", "30"), ("20,x", "30"), ("0", "30"), ("10", "-30")):
+        result = upright("recover", "talos", "--impulse", impulse, "--via", via)
+        assert result.returncode == 2 and result.stdout == "", (via, result.stderr)
+        assert len(result.stderr.splitlines()) == 1 and "--via must be" in result.stderr, (via, result.stderr)
+
+
+def test_recover_via_solves_each_easier_shove_first() -> None:
+    """With crocoddyl (`make test-ocp`): a --via step's line, then the shove's plan and play, as without it."""
+    try:
+        import crocoddyl  # noqa: F401
+    except ImportError:
+        pytest.skip("upright recover needs crocoddyl (make ocp-venv)")
+    args = ("--horizon", "0.5", "--iterations", "20")
+    result = upright("recover", "talos", "--impulse", "-10", "--via", "-5", *args)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    via = [i for i, line in enumerate(lines) if line.startswith("  via -5 N s: ")]
+    plan = [i for i, line in enumerate(lines) if line.startswith("  plan       ")]
+    assert len(via) == 1 and len(plan) == 1 and via[0] < plan[0], result.stdout
+    assert "first for -5 N s" in lines[via[0] - 1]
+    assert "  recovered  True" in result.stdout
+
+
 def _synthetic_run(
     path: Path,
     robot: str,

@@ -168,6 +168,14 @@ def _parser() -> argparse.ArgumentParser:
         help="start the solver from a plan --out wrote (e.g. an easier shove's: continuation) instead of standing",
     )
     recover.add_argument(
+        "--via",
+        default=None,
+        metavar="N_S,...",
+        help="solve these easier shoves first (N s, comma-separated, the sign of --impulse, smaller), each plan "
+        "starting the next solve, the last the shove of --impulse: a continuation, e.g. 20,25,27.5 for 30 "
+        "(backward with an equals sign: --via=-20,-25)",
+    )
+    recover.add_argument(
         "--swing-out",
         type=Path,
         default=None,
@@ -670,11 +678,26 @@ def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: flo
     return 0
 
 
+def _continuation(impulse: float, via: str | None) -> list[float]:
+    """The shoves ``upright recover --via`` solves before ``impulse`` (N s), checked: each of its sign and
+    smaller; an `UprightError` in one line otherwise."""
+    if via is None:
+        return []
+    try:
+        steps = [float(x) for x in via.split(",")]
+    except ValueError:
+        raise UprightError(f"--via must be numbers separated by commas, got {via!r}") from None
+    if impulse == 0.0 or any(not (0.0 < x / impulse < 1.0) for x in steps):
+        raise UprightError(f"--via must be shoves smaller than --impulse {impulse:g} and of its sign, got {via!r}")
+    return steps
+
+
 def _cmd_recover(args: argparse.Namespace) -> int:
     from upright import recovery_ocp
     from upright.model import RobotModel
     from upright.robots import get_robot_spec
 
+    steps = _continuation(args.impulse, args.via)
     recovery_ocp.require_crocoddyl()
     config = recovery_ocp.OcpConfig(
         horizon=args.horizon,
@@ -690,14 +713,23 @@ def _cmd_recover(args: argparse.Namespace) -> int:
         f"{args.name}: {args.impulse:+g} N s on {body} over {shove.duration:g} s from {shove.start:g} s, "
         "standing on the floor under the standing balance"
     )
-    x0 = recovery_ocp.shoved_state(robot, shove)
     print(
         f"solving {config.horizon:g} s of whole-body optimal control from {shove.end:g} s "
-        f"(at most {config.iterations} iterations)"
+        f"(at most {config.iterations} iterations"
+        + (
+            f" each, first for {', '.join(f'{x:+g}' for x in steps)} N s, each plan starting the next solve)"
+            if steps
+            else ")"
+        )
     )
+    for step in steps:  # the continuation
+        easier = recovery_ocp.Shove(step, args.body)
+        plan = recovery_ocp.solve(robot, recovery_ocp.shoved_state(robot, easier), config, t0=easier.end, warm=warm)
+        print(f"  via {step:+g} N s: {plan.summary()}, base pitch {plan.max_pitch:+.1f} deg at most")
+        warm = (plan.xs, plan.us)
+    x0 = recovery_ocp.shoved_state(robot, shove)
     plan = recovery_ocp.solve(robot, x0, config, t0=shove.end, warm=warm)
-    verdict = "converged" if plan.converged else "not converged"
-    print(f"  plan       {verdict} after {plan.iterations} iterations (cost {plan.cost:.3g})")
+    print(f"  plan       {plan.summary()}")
     print(
         f"             base pitch {plan.max_pitch:+.1f} deg at most; "
         f"the least sole normal force {plan.min_normal_force:.0f} N"

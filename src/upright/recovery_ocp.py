@@ -134,6 +134,11 @@ class OptimalRecovery:
     min_normal_force: float
     sole_wrenches: np.ndarray
 
+    def summary(self) -> str:
+        """The solver's verdict in words: converged or not, after how many iterations, at what cost."""
+        verdict = "converged" if self.converged else "not converged"
+        return f"{verdict} after {self.iterations} iterations (cost {self.cost:.3g})"
+
 
 @dataclass(frozen=True)
 class PlayedRecovery:
