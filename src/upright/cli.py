@@ -451,10 +451,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
         raise CaptureError("--at needs --from RUN_DIR")
     if args.nonlinear and not args.whole_body:
         raise CaptureError("--nonlinear plays the whole-body recovery through the nonlinear dynamics: add --whole-body")
-    try:
-        impulses = [float(x) for x in (args.impulses or DEFAULT_IMPULSES).split(",")]
-    except ValueError:
-        raise CaptureError(f"--impulses must be numbers separated by commas, got {args.impulses!r}") from None
+    impulses = _numbers(args.impulses or DEFAULT_IMPULSES, "--impulses")
     if not impulses or min(impulses) <= 0.0 or not 0.0 <= args.cop_margin < 0.05:
         raise CaptureError("--impulses must be > 0 N s and --cop-margin within [0, 0.05) m")
     if args.whole_body:
@@ -678,15 +675,20 @@ def _capture_from_run(model: Flywheel, label: str, t: float, x: float, xdot: flo
     return 0
 
 
+def _numbers(text: str, option: str) -> list[float]:
+    """The comma-separated numbers of ``option``'s value ``text``; an `UprightError` in one line otherwise."""
+    try:
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise UprightError(f"{option} must be numbers separated by commas, got {text!r}") from None
+
+
 def _continuation(impulse: float, via: str | None) -> list[float]:
     """The shoves ``upright recover --via`` solves before ``impulse`` (N s), checked: each of its sign and
     smaller; an `UprightError` in one line otherwise."""
     if via is None:
         return []
-    try:
-        steps = [float(x) for x in via.split(",")]
-    except ValueError:
-        raise UprightError(f"--via must be numbers separated by commas, got {via!r}") from None
+    steps = _numbers(via, "--via")
     if impulse == 0.0 or any(not (0.0 < x / impulse < 1.0) for x in steps):
         raise UprightError(f"--via must be shoves smaller than --impulse {impulse:g} and of its sign, got {via!r}")
     return steps
@@ -722,13 +724,12 @@ def _cmd_recover(args: argparse.Namespace) -> int:
             else ")"
         )
     )
-    for step in steps:  # the continuation
-        easier = recovery_ocp.Shove(step, args.body)
-        plan = recovery_ocp.solve(robot, recovery_ocp.shoved_state(robot, easier), config, t0=easier.end, warm=warm)
-        print(f"  via {step:+g} N s: {plan.summary()}, base pitch {plan.max_pitch:+.1f} deg at most")
+    for step in (*steps, args.impulse):  # the continuation: each plan starts the next solve
+        each = recovery_ocp.Shove(step, args.body)
+        plan = recovery_ocp.solve(robot, recovery_ocp.shoved_state(robot, each), config, t0=each.end, warm=warm)
         warm = (plan.xs, plan.us)
-    x0 = recovery_ocp.shoved_state(robot, shove)
-    plan = recovery_ocp.solve(robot, x0, config, t0=shove.end, warm=warm)
+        if each != shove:
+            print(f"  via {step:+g} N s: {plan.summary()}, base pitch {plan.max_pitch:+.1f} deg at most")
     print(f"  plan       {plan.summary()}")
     print(
         f"             base pitch {plan.max_pitch:+.1f} deg at most; "
