@@ -33,6 +33,7 @@ def _evaluate(
     bodies: list[str] | None = None,
     switch: float | None = 0.5,
     push: tuple[float, float] | None = None,
+    foot_tilt: np.ndarray | None = None,
 ) -> Metrics:
     n = len(com)
     t = np.arange(n) * DT
@@ -53,7 +54,7 @@ def _evaluate(
         com_wrench_x=zero,
         mass=90.0,
         torque_ratio=np.zeros((n, 2)),
-        foot_tilt_deg=zero,
+        foot_tilt_deg=zero if foot_tilt is None else foot_tilt,
         qp_failures=0,
         wall_time=1.0,
         push=push,
@@ -165,6 +166,16 @@ def test_a_bow_past_45_degrees_is_a_fall_even_when_the_robot_stands_still_again_
     assert m.max_base_tilt_time == pytest.approx(4.3, abs=DT)
     assert m.events.settled is not None and m.events.settled < 5.2  # standing still again: what the CLI shows
     assert _evaluate(_still(n)).max_base_tilt_deg == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_soles_tilt_from_the_push_on_is_told_apart_from_the_rise_s() -> None:
+    """A foot rocking 6 degrees in the rise and 0.5 after a shove at 3.5 s: the push table judges the 0.5."""
+    n = 600
+    tilt = np.where(np.arange(n) * DT < 1.0, 6.0, 0.5)
+    tilt[400] = 0.8  # the largest after the push
+    pushed = _evaluate(_still(n), push=(3.5, 3.6), foot_tilt=tilt)
+    assert pushed.max_foot_tilt_deg == 6.0 and pushed.max_foot_tilt_after_push_deg == 0.8
+    assert _evaluate(_still(n), foot_tilt=tilt).max_foot_tilt_after_push_deg is None  # no push, no figure
 
 
 def test_a_push_after_3_1_s_must_find_the_robot_standing() -> None:

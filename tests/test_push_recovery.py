@@ -21,6 +21,7 @@ from upright.posture import PostureTargets, solve_posture
 from upright.run import simulate
 from upright.scenarios import load_scenario
 from upright.scenarios.build import build
+from upright.scenarios.config import DisturbanceSection
 from upright.scenarios.run import record, run_scenario
 from upright.sim.scene import FloorScene
 from upright.sim.simulator import Push, Simulator
@@ -31,8 +32,8 @@ IMPULSE, DURATION = 20.0, 0.1  # N s over s: a 0.22 m/s shove of the 90 kg robot
 
 
 def _shove(angle_deg: float, impulse: float = IMPULSE) -> tuple[float, float, float]:
-    f = impulse / DURATION
-    return (f * math.cos(math.radians(angle_deg)), f * math.sin(math.radians(angle_deg)), 0.0)
+    """The force of a scenario's shove of ``impulse`` N s toward ``angle_deg`` over `DURATION` s."""
+    return DisturbanceSection(push_duration=DURATION, push_impulse=impulse, push_angle=angle_deg).force
 
 
 @pytest.mark.parametrize("angle", range(0, 360, 45))
@@ -61,7 +62,7 @@ def test_standing_talos_recovers_a_20_Ns_shove_in_every_direction(talos: RobotMo
 
 def _wall_shoved(standing_balance: bool) -> list[str]:
     overrides = [
-        f"disturbance.push_force={list(_shove(0.0))}",
+        f"disturbance.push_impulse={IMPULSE}",
         "disturbance.push_time=2.6",  # after settling (1.68 s; 2.21 s on the paper's QP)
         f"disturbance.push_duration={DURATION}",
         "run.duration=4.6",
@@ -89,7 +90,8 @@ def test_after_the_wall_run_a_forward_20_Ns_shove_is_recovered_and_without_the_l
 
 def _shoved(angle: float, impulse: float, at: float, duration: float) -> list[str]:
     return [
-        f"disturbance.push_force={list(_shove(angle, impulse))}",
+        f"disturbance.push_impulse={impulse}",
+        f"disturbance.push_angle={angle}",
         f"disturbance.push_time={at}",
         f"disturbance.push_duration={DURATION}",
         f"run.duration={duration}",
@@ -150,6 +152,22 @@ def test_standing_a_30_Ns_backward_shove_is_recovered_with_the_arm_swing_and_wit
     without, alone = record(build(load_scenario(scenario, [*shove, 'arm_swing.motion=""'])))
     assert not (alone.success and without["foot_tilt_deg"][after].max() < 1.0 and alone.max_base_tilt_deg < 45.0)
     assert not without["arm_swing"].any()
+
+
+@pytest.mark.parametrize("angle", [90, 270])
+def test_standing_g1_rocks_a_foot_under_a_6_Ns_sideways_shove_and_with_the_rise_s_margin_not(angle: int) -> None:
+    """G1's soles are 6 cm wide: shoved sideways once standing, the unloaded foot's CoP goes to its inner edge.
+    With the 5 mm CoP margin `g1-wall` keeps once settled that foot rolls onto its edge by about 7 degrees,
+    though the robot stands still again; with the rise's 1.5 cm margin kept (and the angular momentum in the
+    limit) the feet stay flat. Not shipped: it costs the `wide` campaign under 7-10 ms of delay (README)."""
+    shove = _shoved(angle, 6.0, 3.5, 6.0)
+    _, shipped = record(build(load_scenario("g1-wall", shove)))
+    assert shipped.success, shipped.failure_reason
+    assert shipped.max_foot_tilt_after_push_deg is not None and shipped.max_foot_tilt_after_push_deg > 3.0
+    wide = ["strategy.standing_cop_margin=0.015", "strategy.cmp_momentum=true"]
+    _, margin = record(build(load_scenario("g1-wall", [*shove, *wide])))
+    assert margin.success and margin.max_foot_tilt_after_push_deg is not None
+    assert margin.max_foot_tilt_after_push_deg < 1.0
 
 
 def _moving_start(talos: RobotModel, drop: float, margin: float, beyond: float) -> tuple[np.ndarray, np.ndarray]:

@@ -320,6 +320,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return "-" if x is None else f"{x:.3f} s"
 
     peak_at = "" if m.max_base_tilt_time is None else f" at {m.max_base_tilt_time:.2f} s"
+    tilt = m.max_foot_tilt_after_push_deg
+    after = "" if tilt is None else f" ({tilt:.2f} from the push on)"
     rows = [
         ("success", str(m.success) + ("" if m.success else f"  ({m.failure_reason})")),
         ("push start", fmt(ev.push_start)),
@@ -335,7 +337,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ),
         ("max CoM speed x", f"{m.max_com_vel_x:.3f} m/s"),
         ("max |tau| / limit", f"{m.max_torque_ratio:.3f}"),
-        ("max tilt", f"base {m.max_base_tilt_deg:.1f} deg{peak_at}, soles {m.max_foot_tilt_deg:.2f} deg"),
+        ("max tilt", f"base {m.max_base_tilt_deg:.1f} deg{peak_at}, soles {m.max_foot_tilt_deg:.2f} deg{after}"),
         ("QP failures", str(m.qp_failures)),
         ("final CoM", "[" + ", ".join(f"{x:.3f}" for x in m.final_com) + "] m"),
         ("wall time", f"{m.wall_time:.1f} s for {m.sim_time:.1f} s simulated"),

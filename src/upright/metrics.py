@@ -83,6 +83,7 @@ class Metrics:
     max_com_vel_x: float
     max_torque_ratio: float
     max_foot_tilt_deg: float
+    max_foot_tilt_after_push_deg: float | None
     max_base_tilt_deg: float
     max_base_tilt_time: float | None
     final_com: list[float]
@@ -138,6 +139,12 @@ def fall_direction(offset_xy: np.ndarray) -> str:
     if abs(dy) > abs(dx):
         return "fell_sideways"
     return "fell_forward" if dx >= 0.0 else "fell_backward"
+
+
+def _largest_after(t: np.ndarray, values: np.ndarray, start: float) -> float:
+    """The largest of ``values`` from ``start`` (s) on; 0 when the run ends before it."""
+    after = values[t >= start]
+    return float(np.max(after)) if after.size else 0.0
 
 
 def _stood_until(t: np.ndarray, good: np.ndarray, until: float) -> bool:
@@ -266,6 +273,7 @@ def evaluate(
         max_com_vel_x=float(np.max(np.abs(com_velocity[:, 0]))) if n else 0.0,
         max_torque_ratio=float(np.max(torque_ratio)) if n else 0.0,
         max_foot_tilt_deg=float(np.max(foot_tilt_deg)) if n else 0.0,
+        max_foot_tilt_after_push_deg=_largest_after(t, foot_tilt_deg, push[0]) if push is not None else None,
         max_base_tilt_deg=float(tilt[peak]) if n else 0.0,
         max_base_tilt_time=float(t[peak]) if n else None,
         final_com=[float(x) for x in com[-1]],

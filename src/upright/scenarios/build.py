@@ -392,7 +392,7 @@ def build(s: Scenario) -> Built:
     posture, notes = held_posture(robot, s, scene)
     d = s.disturbance
     pushes = (
-        (Push(force=d.push_force, start=d.push_time, duration=d.push_duration, body=_push_body(robot, d.push_body)),)
+        (Push(force=d.force, start=d.push_time, duration=d.push_duration, body=_push_body(robot, d.push_body)),)
         if d.push_duration > 0
         else ()
     )

@@ -35,6 +35,7 @@ from upright.sim.simulator import SensorConfig
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 PUSH_BODIES = ("torso", "base")  # DisturbanceSection.push_body
 MAX_PUSH_FORCE = 10000.0  # N per axis: 11 g on Talos for as long as the push lasts; MuJoCo integrates it
+MAX_PUSH_IMPULSE = 1000.0  # N s: 11 m/s on Talos
 HAND_SEARCH_STEP = 0.03  # m between the hand placements tried along a chair's armrests
 MIN_DURATION = 0.01  # s: ten control ticks, the fewest a run's metrics can be computed from
 
@@ -114,12 +115,26 @@ class InitialSection:
 @dataclass(frozen=True)
 class DisturbanceSection:
     """An external push: force (N, world), start (s), duration (s), on the torso (``RobotSpec.torso_link``) or
-    the base (``push_body = "base"``, the pelvis, near the CoM), at that body's CoM; none when the duration is 0."""
+    the base (``push_body = "base"``, the pelvis, near the CoM), at that body's CoM; none when the duration is 0.
+
+    The force is ``push_force``, or, given as a horizontal shove, ``push_impulse`` (N s, > 0) spread over the
+    duration in the direction ``push_angle`` (deg from the world's +x toward +y: 0 forward, 90 to the robot's
+    left), so that a sweep can grid a shove's size and direction (`force`); not both."""
 
     push_time: float = 1.0
     push_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     push_duration: float = 0.0
     push_body: str = "torso"
+    push_impulse: float = 0.0
+    push_angle: float = 0.0
+
+    @property
+    def force(self) -> tuple[float, float, float]:
+        """The push's force (N, world): ``push_force``, or the impulse's over the duration along the angle."""
+        if self.push_impulse == 0.0 or self.push_duration <= 0.0:
+            return self.push_force
+        size, angle = self.push_impulse / self.push_duration, math.radians(self.push_angle)
+        return (size * math.cos(angle), size * math.sin(angle), 0.0)
 
 
 @dataclass(frozen=True)
@@ -234,6 +249,8 @@ class Scenario:
             ("disturbance.push_time", d.push_time, 0.0, 60.0, False, False),
             *((f"disturbance.push_force[{k}]", f, -MAX_PUSH_FORCE, MAX_PUSH_FORCE, False, False)
               for k, f in enumerate(d.push_force)),
+            ("disturbance.push_impulse", d.push_impulse, 0.0, MAX_PUSH_IMPULSE, False, False),
+            ("disturbance.push_angle", d.push_angle, -360.0, 360.0, False, False),
             ("sensors.joint_position_noise", se.joint_position_noise, 0.0, 0.1, False, False),
             ("sensors.joint_velocity_noise", se.joint_velocity_noise, 0.0, 1.0, False, False),
             ("sensors.base_noise", se.base_noise, 0.0, 0.1, False, False),
@@ -246,6 +263,17 @@ class Scenario:
             error = None if value is None else out_of_range(key, value, low, high, low_open, high_open)
             if error:
                 raise ScenarioError(f"{self.name}: {error}")
+        if d.push_impulse > 0.0 and any(d.push_force):
+            raise ScenarioError(
+                f"{self.name}: give the push as disturbance.push_force or as disturbance.push_impulse, not both"
+            )
+        if d.push_impulse > 0.0 and d.push_duration <= 0.0:
+            raise ScenarioError(f"{self.name}: disturbance.push_impulse needs a disturbance.push_duration > 0")
+        if d.push_impulse > MAX_PUSH_FORCE * d.push_duration:
+            raise ScenarioError(
+                f"{self.name}: disturbance.push_impulse {d.push_impulse:g} N s over {d.push_duration:g} s is more than "
+                f"{MAX_PUSH_FORCE:g} N; lengthen disturbance.push_duration"
+            )
         if d.push_body not in PUSH_BODIES:
             raise ScenarioError(
                 f"{self.name}: disturbance.push_body must be one of {', '.join(PUSH_BODIES)}, got {d.push_body!r}"

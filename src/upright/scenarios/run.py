@@ -132,7 +132,7 @@ def _evaluate(built: Built, run: RunLog, log: dict[str, np.ndarray], wall_time: 
         ev["settled"],
     )
     d = built.scenario.disturbance
-    push = (d.push_time, d.push_time + d.push_duration) if d.push_duration > 0.0 and any(d.push_force) else None
+    push = (d.push_time, d.push_time + d.push_duration) if d.push_duration > 0.0 and any(d.force) else None
     return evaluate(
         t=run.t,
         q=run.q,

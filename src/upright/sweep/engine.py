@@ -4,9 +4,10 @@ Columns of ``trials.parquet``: ``trial`` (index), ``cell`` (grid cell index), ``
 every override the trial ran with under its dotted key (the sweep's ``--set``, the cell's grid values, the
 profile's draws), ``status`` (success, failure, refused), ``success``, ``category`` (`upright.metrics.CATEGORIES`),
 ``failure_reason`` (for a refused trial: the refusal), ``touched``, the events (s), ``detach_cause``,
-``peak_com_wrench_x`` (N), ``max_com_vel_x`` (m/s), ``max_torque_ratio``, ``max_foot_tilt_deg``, ``max_base_tilt_deg``,
-``qp_failures``, ``host_success`` (HoST's rule, `upright.metrics.host_rule`), ``final_com_x/y/z`` (m), ``sim_time``,
-``wall_time`` (s), and ``command``: the
+``peak_com_wrench_x`` (N), ``max_com_vel_x`` (m/s), ``max_torque_ratio``, ``max_foot_tilt_deg``,
+``max_foot_tilt_after_push_deg`` (from the push's start on; None without one), ``max_base_tilt_deg``,
+``qp_failures``, ``host_success`` (HoST's rule, `upright.metrics.host_rule`), ``final_com_x/y/z`` (m),
+``sim_time``, ``wall_time`` (s), and ``command``: the
 ``upright run`` that re-runs the trial alone.
 """
 
@@ -24,6 +25,7 @@ from upright.sweep import store
 from upright.sweep.executors import connect_ray, run_on_pool, run_on_ray
 from upright.sweep.map import write_map
 from upright.sweep.plan import Plan, SweepSpec, make_plan
+from upright.sweep.push_table import ANGLE_KEY, IMPULSE_KEY, push_table
 from upright.sweep.stats import summarize
 
 
@@ -73,7 +75,8 @@ class Progress:
 
 def build_summary(plan: Plan, rows: list[dict[str, Any]], complete: bool) -> dict[str, Any]:
     """``summary.json``: the sweep, its grid with the default start's values, then `summarize` overall and per
-    cell (``values`` the cell's grid values)."""
+    cell (``values`` the cell's grid values), and ``push_recovery`` (`upright.sweep.push_table`; None unless
+    the grid sweeps both a shove's direction and its impulse)."""
     by_cell: dict[int, list[dict[str, Any]]] = {c: [] for c in range(len(plan.cells))}
     for row in rows:
         by_cell[int(row["cell"])].append(row)
@@ -91,7 +94,16 @@ def build_summary(plan: Plan, rows: list[dict[str, Any]], complete: bool) -> dic
         ],
         "overall": summarize(rows),
         "cells": [{"values": list(cell), **summarize(by_cell[c])} for c, cell in enumerate(plan.cells)],
+        "push_recovery": _push_recovery(plan, rows),
     }
+
+
+def _push_recovery(plan: Plan, rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """`upright.sweep.push_table`'s table when the grid sweeps a shove's direction and impulse, else None."""
+    axes = {a.key: a.values for a in plan.axes}
+    if ANGLE_KEY not in axes or IMPULSE_KEY not in axes:
+        return None
+    return push_table(rows, axes[ANGLE_KEY], axes[IMPULSE_KEY]).as_json()
 
 
 def run_sweep(

@@ -3,8 +3,10 @@
 Two grid keys: one cell per grid point, coloured by success rate (red 0 to green 1), ``successes/run`` written
 in it; a cell whose every trial was refused (the start cannot be held, or no posture reaches it) is grey and
 hatched, and a cell with some refused trials says how many. The scenario's default start is marked with a
-star. One key: success rate against the key with its Wilson 95 % interval as error bars, refused points as grey
-crosses, the default as a dashed line. Three keys: one panel of the first two per value of the third.
+star (when it lies in the grid). A sweep over a shove's direction and impulse is coloured by the trials
+recovered with the feet flat instead (`upright.sweep.push_table`). One key: success rate against the key with
+its Wilson 95 % interval as error bars, refused points as grey crosses, the default as a dashed line. Three
+keys: one panel of the first two per value of the third.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from upright.sweep.push_table import ANGLE_KEY, IMPULSE_KEY  # noqa: E402
 
 
 def _edges(values: Sequence[float]) -> np.ndarray:
@@ -60,7 +64,8 @@ def _panel(
             if c["refused"]:
                 text += f"\n+{c['refused']} ref."
             ax.text(x, y, text, ha="center", va="center", fontsize=8)
-    if default[0] is not None and default[1] is not None:
+    inside = [d is not None and e[0] <= d <= e[-1] for d, e in zip(default[:2], (_edges(xs), _edges(ys)), strict=True)]
+    if all(inside):  # a default outside the grid would only stretch the axes
         ax.plot(default[0], default[1], marker="*", ms=16, mfc="none", mec="black", mew=1.5)
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])
@@ -99,6 +104,28 @@ def _line(
     ax.legend(fontsize=7)
 
 
+def _push_cells(keys: Sequence[str], pushes: dict[str, Any]) -> dict[tuple[float, ...], Any]:
+    """The map's cells of a push sweep (`upright.sweep.push_table`): coloured by the trials recovered with the
+    feet flat, not by the runs' success (a shove survived by rocking a foot succeeds but is not recovered)."""
+    cells = {}
+    for i, angle in enumerate(pushes["angles_deg"]):
+        for j, impulse in enumerate(pushes["impulses_ns"]):
+            ran, good, trials = pushes["ran"][i][j], pushes["recovered"][i][j], pushes["trials"][i][j]
+            at = {ANGLE_KEY: float(angle), IMPULSE_KEY: float(impulse)}
+            cells[tuple(at[k] for k in keys)] = {
+                "run": ran,
+                "successes": good,
+                "success_rate": good / ran if ran else None,
+                "refused": trials - ran,
+            }
+    return cells
+
+
+def _push_title(pushes: dict[str, Any]) -> str:
+    largest = " ".join("-" if x is None else f"{x:g}" for x in pushes["largest_recovered_ns"])
+    return f"shoves recovered with the feet flat; the largest per direction (N s): {largest}"
+
+
 def write_map(summary: dict[str, Any], out: Path) -> Path | None:
     """Draw ``map.png`` for a sweep with one to three grid keys; None when there is no grid."""
     grid = summary["grid"]
@@ -111,6 +138,11 @@ def write_map(summary: dict[str, Any], out: Path) -> Path | None:
     title = f"{summary['scenario']}: {summary['overall']['successes']}/{summary['overall']['run']} stand up"
     if len(keys) > 1:
         title += " (star: the scenario's default; hatched: start refused)"
+    pushes = summary.get("push_recovery")
+    label = "success rate"
+    if pushes is not None and len(keys) == 2:
+        cells, title = _push_cells(keys, pushes), f"{summary['scenario']}: {_push_title(pushes)}"
+        label = "recovered with the feet flat"
     if summary.get("profile"):
         title += f" (profile {summary['profile']}, {summary['trials_per_cell']} per cell)"
     if len(keys) == 1:
@@ -127,7 +159,12 @@ def write_map(summary: dict[str, Any], out: Path) -> Path | None:
             image = _panel(ax, keys, values, cells, mark, fixed)
             if third is not None:
                 ax.set_title(f"{keys[2]} = {third:g}", fontsize=9)
-        fig.colorbar(image, ax=axes, label="success rate", fraction=0.05)
+        for ax in axes:  # a tick per grid value when there are few
+            if len(values[0]) <= 12:
+                ax.set_xticks(values[0])
+            if len(values[1]) <= 12:
+                ax.set_yticks(values[1])
+        fig.colorbar(image, ax=axes, label=label, fraction=0.05)
     fig.suptitle(title, fontsize=10)
     path = out / "map.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")

@@ -40,6 +40,8 @@ from upright.sweep.grid import format_value
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
 SHOVE_KEYS = ("disturbance.push_force", "disturbance.push_time", "disturbance.push_duration")
+# a profile's shove sets push_force: a push given as an impulse too would be two pushes in one
+SHOVE_CLASH_KEYS = (*SHOVE_KEYS, "disturbance.push_impulse", "disturbance.push_angle")
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class Profile:
     def drawn_keys(self) -> tuple[str, ...]:
         """The keys this profile sets outright (not the offsets, which add to the trial's value)."""
         keys = [k for k, _ in self.fixed] + [k for k, _, _ in self.uniform]
-        return tuple(keys) + (SHOVE_KEYS if self.shove is not None else ())
+        return tuple(keys) + (SHOVE_CLASH_KEYS if self.shove is not None else ())
 
     def draw(self, rng: np.random.Generator, base: Scenario) -> list[str]:
         """One trial's overrides (``KEY=VALUE``), drawn from ``rng``; offsets are added to ``base``'s values."""
@@ -239,7 +241,7 @@ def profile_from_dict(name: str, data: dict[str, Any]) -> Profile:
         if impulse[0] < 0 or time[0] < 0:
             raise ScenarioError(f"profile {name}: shove.{size} and shove.time must be >= 0")
         shove = Shove(float(p), impulse, time, float(d), per_kilogram=size == "velocity")
-    if any(k in SHOVE_KEYS for k in keys) and shove is not None:
+    if any(k in SHOVE_CLASH_KEYS for k in keys) and shove is not None:
         raise ScenarioError(f"profile {name}: the [shove] section sets the disturbance keys itself")
     return Profile(name, str(data.get("description", "")), tuple(fixed), tuple(uniform), tuple(offset), shove)
 

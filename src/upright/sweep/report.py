@@ -7,6 +7,7 @@ from typing import Any
 
 from upright.sweep.plan import Plan
 from upright.sweep.profile import load_profile, profile_names
+from upright.sweep.push_table import format_table
 
 MAX_COMMANDS = 10
 
@@ -55,6 +56,9 @@ def print_report(result: Any) -> None:
         f"  overall: {o['successes']}/{o['run']} stood up, {_rate(o).strip()}; {o['refused']} refused"
         f"{settled}; failures: {_categories(o)}; by HoST's rule {o.get('host_rule_successes', 0)}/{o['run']}"
     )
+    if summary.get("push_recovery") is not None:
+        for line in format_table(summary["push_recovery"]):
+            print(line)
     failures = [r for r in result.rows if r["status"] == "failure"]
     for row in failures[:MAX_COMMANDS]:
         print(f"  failed trial {row['trial']} ({row['category']}): {row['command']}")

@@ -98,6 +98,7 @@ def run_trial(scenario: str, data: dict[str, Any], trial: Trial) -> dict[str, An
         max_com_vel_x=metrics.max_com_vel_x,
         max_torque_ratio=metrics.max_torque_ratio,
         max_foot_tilt_deg=metrics.max_foot_tilt_deg,
+        max_foot_tilt_after_push_deg=metrics.max_foot_tilt_after_push_deg,
         max_base_tilt_deg=metrics.max_base_tilt_deg,
         qp_failures=metrics.qp_failures,
         host_success=metrics.host_success,
