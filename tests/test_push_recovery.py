@@ -154,6 +154,22 @@ def test_standing_a_30_Ns_backward_shove_is_recovered_with_the_arm_swing_and_wit
     assert not without["arm_swing"].any()
 
 
+def test_standing_2_5_cm_further_back_a_30_Ns_forward_shove_is_recovered_and_the_backward_one_is_lost() -> None:
+    """Issue 13's 30 N s forward on the torso at 3.5 s fails on `wall` as shipped: the paper's rise ends with the
+    CoM over the ankles, 9 cm behind the toes' usable edge, and the shove's DCM goes 1.3 cm past it. Standing
+    2.5 cm further back (`strategy.standing_com_x`, the CoM impedance damped at 0.8) the DCM stays inside and
+    the shove is recovered with the feet flat; the heels' room is then too small for the backward one."""
+    back = ["strategy.standing_com_x=-0.025", "wbc.com_damping_ratio=0.8"]
+    log, forward = record(build(load_scenario("wall", [*_shoved(0, 30.0, 3.5, 6.0), *back])))
+    after = log["t"] >= 3.5
+    assert abs(log["com"][after][0, 0] + 0.025) < 0.003  # it stood there when shoved
+    assert forward.success, forward.failure_reason
+    assert forward.max_base_tilt_deg < 45.0 and log["foot_tilt_deg"][after].max() < 1.0
+    assert log["dcm"][after][:, 0].max() < 0.09  # inside the toes' usable edge (0.100 m less the 1 cm margin)
+    _, backward = record(build(load_scenario("wall", [*_shoved(180, 30.0, 3.5, 6.0), *back])))
+    assert backward.fall
+
+
 @pytest.mark.parametrize("angle", [90, 270])
 def test_standing_g1_rocks_a_foot_under_a_6_Ns_sideways_shove_and_with_the_rise_s_margin_not(angle: int) -> None:
     """G1's soles are 6 cm wide: shoved sideways once standing, the unloaded foot's CoP goes to its inner edge.

@@ -63,9 +63,10 @@ def test_every_key_is_read_by_a_wall_or_a_chair_run() -> None:
     # and with the paper's switch, the DCM outside the shrunk support then: (20) acts, and `cam.rising_weight`
     # (the weight there; `cam.inside_weight` elsewhere in the rise) is read
     read |= _keys_read("wall", "strategy.switch_vrp_on_feet=false")
-    # and shoved backward once standing still (the standing phase from 1.25 s): the arm swing plays
+    # and shoved backward once standing still (the standing phase from 1.25 s): the arm swing plays; standing
+    # 5 mm further back, its keys are read
     shoved = ("disturbance.push_time=2.0", "disturbance.push_duration=0.1", "disturbance.push_impulse=30",
-              "disturbance.push_angle=180")  # fmt: skip
+              "disturbance.push_angle=180", "strategy.standing_com_x=-0.005")  # fmt: skip
     read |= _keys_read("wall", *shoved, "run.duration=2.3")
     keys = _leaf_keys(WallScene, ChairScene)
     figures = {k for k in keys if k.startswith("figures.")}  # read by the plots (tests/test_standup.py)

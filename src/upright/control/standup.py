@@ -150,6 +150,12 @@ class StandUpConfig:
             there every run stands alike (at the nominal height, 2 cm lower, a 25 N s forward shove is still
             creeping at 0.05 m/s 2.4 s on); the chair's rise always ends at the lowest clip. A run then stands
             still from about settled + this time on (README, What does not work yet).
+        standing_com_x: where along x the settled robot stands (m, world: ahead of the ankles' midpoint, where
+            the paper's (0, 0, z_f) of III-C puts it): once settled, the CoM reference moves there along a
+            quintic of ``standing_com_time`` (s). Beyond the paper; 0, as printed, in every shipped scenario.
+            Talos's soles reach 0.100 m ahead of the ankles and 0.113 m behind them, so the room a shove's DCM
+            has is a trade: standing 2.5 cm back, the balance takes a 30 N s forward shove on the torso with the
+            feet flat and loses the 30 N s backward one (README, Push recovery).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.
@@ -202,6 +208,8 @@ class StandUpConfig:
     max_height_gain: float | None = None
     min_height_drop: float | None = None
     standing_height_time: float = 0.0
+    standing_com_x: float = 0.0
+    standing_com_time: float = 1.0
     switch_vrp_on_feet: bool = False
     cmp_limit: str = "off"
     cmp_max_offset: float | None = None
@@ -649,6 +657,10 @@ class StandUp:
                 lift = self.max_height - z_f  # standing_height_time: up to (18)'s upper clip once settled
                 sz, dsz, ddsz = quintic(t, settled, cfg.standing_height_time)
                 com[2], vel[2], acc[2] = com[2] + sz * lift, vel[2] + dsz * lift, acc[2] + ddsz * lift
+            if cfg.standing_com_x and settled is not None:  # where the settled robot stands, beyond the paper
+                sx, dsx, ddsx = quintic(t, settled, cfg.standing_com_time)
+                shift = cfg.standing_com_x
+                com[0], vel[0], acc[0] = com[0] + sx * shift, vel[0] + dsx * shift, acc[0] + ddsx * shift
         s, ds, dds = quintic(t, cfg.push_start, cfg.posture_time)
         rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world

@@ -230,6 +230,8 @@ class Scenario:
             ("strategy.max_height_gain", st.max_height_gain, 0.0, 0.5, False, False),
             ("strategy.min_height_drop", st.min_height_drop, 0.0, 0.5, False, False),
             ("strategy.standing_height_time", st.standing_height_time, 0.0, 10.0, False, False),
+            ("strategy.standing_com_x", st.standing_com_x, -0.2, 0.2, False, False),
+            ("strategy.standing_com_time", st.standing_com_time, 0.0, 10.0, True, False),
             ("wbc.com_frequency", self.wbc.com_frequency, 0.0, 100.0, False, False),
             ("wbc.com_damping_ratio", self.wbc.com_damping_ratio, 0.0, 10.0, False, False),
             ("wbc.base_frequency", self.wbc.base_frequency, 0.0, 100.0, False, False),
