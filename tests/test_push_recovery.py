@@ -170,6 +170,14 @@ def test_standing_2_5_cm_further_back_a_30_Ns_forward_shove_is_recovered_and_the
     assert backward.fall
 
 
+def test_a_standing_point_beyond_the_soles_is_refused_in_one_line() -> None:
+    from upright.scenarios.config import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"standing_com_x 0.09 m is not over g1's soles \(x from -0.085 to 0.085"):
+        build(load_scenario("g1-wall", ["strategy.standing_com_x=0.09"]))
+    build(load_scenario("wall", ["strategy.standing_com_x=0.09"]))  # within Talos's 0.100 m toes
+
+
 @pytest.mark.parametrize("angle", [90, 270])
 def test_standing_g1_rocks_a_foot_under_a_6_Ns_sideways_shove_and_with_the_rise_s_margin_not(angle: int) -> None:
     """G1's soles are 6 cm wide: shoved sideways once standing, the unloaded foot's CoP goes to its inner edge.

@@ -150,12 +150,13 @@ class StandUpConfig:
             there every run stands alike (at the nominal height, 2 cm lower, a 25 N s forward shove is still
             creeping at 0.05 m/s 2.4 s on); the chair's rise always ends at the lowest clip. A run then stands
             still from about settled + this time on (README, What does not work yet).
-        standing_com_x: where along x the settled robot stands (m, world: ahead of the ankles' midpoint, where
-            the paper's (0, 0, z_f) of III-C puts it): once settled, the CoM reference moves there along a
-            quintic of ``standing_com_time`` (s). Beyond the paper; 0, as printed, in every shipped scenario.
-            Talos's soles reach 0.100 m ahead of the ankles and 0.113 m behind them, so the room a shove's DCM
-            has is a trade: standing 2.5 cm back, the balance takes a 30 N s forward shove on the torso with the
-            feet flat and loses the 30 N s backward one (README, Push recovery).
+        standing_com_x: where along x the settled robot stands (m, world: ahead of the sole frames' midpoint,
+            where the paper's (0, 0, z_f) of III-C puts it; over the soles, `upright.scenarios.build` checks):
+            once settled, the CoM reference moves there along a quintic of ``standing_com_time`` (s). Beyond the
+            paper; 0, as printed, in every shipped scenario. Talos's soles reach 0.100 m ahead of the ankles and
+            0.113 m behind them, so the room a shove's DCM has is a trade: standing 2.5 cm back (the CoM impedance
+            damped at 0.8), the balance takes a 30 N s forward shove on the torso with the feet flat and loses
+            the 30 N s backward one (README, Push recovery).
         switch_vrp_on_feet: false: (16)-(17) take the observer's VRP, as printed. True: they take it clamped
             along x to the feet's support polygon shrunk by the feet contacts' CoP margin (the CoP range they
             allow), the most the feet alone can hold once the hands (and the seat) let go at the switch.

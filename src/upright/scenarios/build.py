@@ -386,9 +386,23 @@ def _push_body(robot: RobotModel, which: str) -> str:
     return robot.base_link
 
 
+def _check_standing_point(robot: RobotModel, s: Scenario) -> None:
+    """`StandUpConfig.standing_com_x` must lie over the soles (x about the sole frames' midpoint, the world's
+    origin): a standing point beyond them is a fall asked for."""
+    x = s.strategy.standing_com_x
+    lo = max(sole.x_range[0] for sole in robot.spec.soles)
+    hi = min(sole.x_range[1] for sole in robot.spec.soles)
+    if not lo < x < hi:
+        raise ScenarioError(
+            f"{s.name}: strategy.standing_com_x {x:g} m is not over {robot.spec.name}'s soles "
+            f"(x from {lo:g} to {hi:g} m about the sole frames' midpoint)"
+        )
+
+
 def build(s: Scenario) -> Built:
     scene = scene_of(s)
     robot = RobotModel(get_robot_spec(s.robot.name), with_geometry=True, with_seat=isinstance(scene, ChairScene))
+    _check_standing_point(robot, s)
     posture, notes = held_posture(robot, s, scene)
     d = s.disturbance
     pushes = (
