@@ -274,6 +274,15 @@ class StandUpTick:
     wbc: WbcResult
 
 
+def _shift(
+    reference: tuple[np.ndarray, np.ndarray, np.ndarray], axis: int, amount: float, ramp: tuple[float, float, float]
+) -> None:
+    """Add ``amount`` (m) along ``axis`` to a (position, velocity, acceleration) reference, scaled by a ramp's
+    (s, ds/dt, d2s/dt2) (`quintic`), in place."""
+    for value, rate in zip(reference, ramp, strict=True):
+        value[axis] += rate * amount
+
+
 @kernel
 def _along(
     start: np.ndarray,
@@ -656,12 +665,9 @@ class StandUp:
             settled, z_f = self.events["settled"], self.final_height
             if cfg.standing_height_time and settled is not None and z_f is not None and z_f < self.max_height:
                 lift = self.max_height - z_f  # standing_height_time: up to (18)'s upper clip once settled
-                sz, dsz, ddsz = quintic(t, settled, cfg.standing_height_time)
-                com[2], vel[2], acc[2] = com[2] + sz * lift, vel[2] + dsz * lift, acc[2] + ddsz * lift
+                _shift((com, vel, acc), 2, lift, quintic(t, settled, cfg.standing_height_time))
             if cfg.standing_com_x and settled is not None:  # where the settled robot stands, beyond the paper
-                sx, dsx, ddsx = quintic(t, settled, cfg.standing_com_time)
-                shift = cfg.standing_com_x
-                com[0], vel[0], acc[0] = com[0] + sx * shift, vel[0] + dsx * shift, acc[0] + ddsx * shift
+                _shift((com, vel, acc), 0, cfg.standing_com_x, quintic(t, settled, cfg.standing_com_time))
         s, ds, dds = quintic(t, cfg.push_start, cfg.posture_time)
         rot = self._base_rotation0.dot(pin.exp3(s * self._base_log))
         omega = ds * self._base_log_world
