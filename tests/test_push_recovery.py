@@ -170,6 +170,20 @@ def test_standing_2_5_cm_further_back_a_30_Ns_forward_shove_is_recovered_and_the
     assert backward.fall
 
 
+def test_standing_1_cm_further_back_the_forward_arm_swing_recovers_a_30_Ns_forward_shove() -> None:
+    """Issue 13's 30 N s forward on the torso at 3.5 s, standing 1 cm further back (the CoM impedance damped at
+    0.8): with the arm motion of the optimal recovery from that stance (`talos-arm-swing-forward`: the arms rise
+    sideways and turn) the base stays within 45 degrees and the feet flat; with the trunk alone it does not."""
+    stance = [*_shoved(0, 30.0, 3.5, 6.0), "strategy.standing_com_x=-0.01", "wbc.com_damping_ratio=0.8"]
+    log, swung = record(build(load_scenario("wall", [*stance, 'arm_swing.motion="talos-arm-swing-forward"'])))
+    after = log["t"] >= 3.5
+    assert swung.success, swung.failure_reason
+    assert swung.max_base_tilt_deg < 45.0 and log["foot_tilt_deg"][after].max() < 1.0
+    assert 3.5 < log["t"][log["arm_swing"] > 0.0][0] < 3.53  # it fired on the shove
+    without, alone = record(build(load_scenario("wall", [*stance, 'arm_swing.motion=""'])))
+    assert not (alone.success and alone.max_base_tilt_deg < 45.0 and without["foot_tilt_deg"][after].max() < 1.0)
+
+
 def test_a_standing_point_beyond_the_soles_is_refused_in_one_line() -> None:
     from upright.scenarios.config import ScenarioError
 

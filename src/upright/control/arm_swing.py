@@ -9,7 +9,9 @@ shoulders yaw and the arms rise forward, taking 9 of 9.7 N m s while the trunk s
 
 The swing is a recorded motion, an `ArmSwingMotion`: the arm joints' offsets from their reference over time,
 taken from such a plan (`from_plan`; Talos's ships as ``robots/motions/talos-arm-swing-backward.toml``, from
-``upright recover talos --impulse -30``). A velocity-level optimizer such as (8)-(10) cannot find it from
+``upright recover talos --impulse -30``; ``talos-arm-swing-forward`` answers a forward shove, from the plan of
+``upright recover talos --impulse 30`` standing 1 cm further back, as played with ``strategy.standing_com_x``
+-0.01). A velocity-level optimizer such as (8)-(10) cannot find it from
 standing: there Talos's shoulders only yaw and roll, and a roll turns into a pitch only after a yaw that
 itself moves no momentum. `ArmSwing` plays it once the robot stands (``Phase.STANDING``) still and the measured
 CAM about y passes ``trigger`` in the motion's direction (``ArmSwingMotion.cam_sign``): at ``scale`` times the
