@@ -133,8 +133,14 @@ class DisturbanceSection:
         """The push's force (N, world): ``push_force``, or the impulse's over the duration along the angle."""
         if self.push_impulse == 0.0 or self.push_duration <= 0.0:
             return self.push_force
-        size, angle = self.push_impulse / self.push_duration, math.radians(self.push_angle)
-        return (size * math.cos(angle), size * math.sin(angle), 0.0)
+        return shove_force(self.push_impulse, self.push_duration, math.radians(self.push_angle))
+
+
+def shove_force(impulse: float, duration: float, angle: float) -> tuple[float, float, float]:
+    """The horizontal force (N, world) of ``impulse`` N s spread over ``duration`` s toward ``angle`` (rad from
+    +x toward +y)."""
+    size = impulse / duration
+    return (size * math.cos(angle), size * math.sin(angle), 0.0)
 
 
 @dataclass(frozen=True)

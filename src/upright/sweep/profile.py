@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from upright.scenarios.config import Scenario, ScenarioError, field_type, key_value
+from upright.scenarios.config import Scenario, ScenarioError, field_type, key_value, shove_force
 from upright.sweep.grid import format_value
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -95,8 +95,7 @@ class Profile:
             if s.per_kilogram:
                 impulse *= robot_mass(base.robot.name)
             if hit:
-                force = impulse / s.duration
-                fx, fy = format_value(force * math.cos(angle)), format_value(force * math.sin(angle))
+                fx, fy, _ = (format_value(f) for f in shove_force(impulse, s.duration, angle))
                 out += [
                     f"disturbance.push_force=[{fx}, {fy}, 0.0]",
                     f"disturbance.push_time={format_value(start)}",
